@@ -1,0 +1,167 @@
+"""Grasp description: posture, base pose, object reference and contacts (all world frame).
+
+A grasp is purely geometric (the paper's pool grasps): it does not know the actuation. The
+analysis combines it with a :class:`~underact.model.hand.Hand`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+from types import MappingProxyType
+
+import numpy as np
+
+from underact.exceptions import GeometryError, ProblemDefinitionError
+from underact.model.pose import Pose, _frozen
+from underact.typed import FloatArray
+
+__all__ = ["Contact", "ContactType", "Grasp", "GraspObject", "NORMAL_UNIT_TOL"]
+
+NORMAL_UNIT_TOL = 1e-3
+"""A contact normal is accepted when ``| |n| − 1 | ≤ NORMAL_UNIT_TOL``, then renormalised."""
+
+
+class ContactType(StrEnum):
+    """Contact model.
+
+    ``point``: point contact with Coulomb friction (force only).
+    ``soft``: soft finger: adds a torsional moment about the normal, |m| ≤ torsional_mu·f_n.
+    """
+
+    POINT = "point"
+    SOFT = "soft"
+
+
+def _check_coefficient(value: float, what: str) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value < 0.0:
+        raise ProblemDefinitionError(f"{what} must be finite and >= 0, got {value}")
+    return value
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Contact:
+    """One hand–object contact.
+
+    Attributes
+    ----------
+    body
+        Name of the hand body (link or palm) that touches the object.
+    point
+        (3,) float, [m], world frame: contact location.
+    normal
+        (3,) float, unit, world frame: points **from the hand into the object**.
+    mu
+        Coulomb friction coefficient (≥ 0, dimensionless).
+    type
+        :class:`ContactType`.
+    torsional_mu
+        [m], soft-finger torsional coefficient: |moment about n| ≤ torsional_mu × normal force.
+        Must be 0 for point contacts.
+    """
+
+    body: str
+    point: FloatArray
+    normal: FloatArray
+    mu: float
+    type: ContactType = ContactType.POINT
+    torsional_mu: float = 0.0
+
+    def __post_init__(self) -> None:
+        point = _frozen(self.point, (3,), f"contact on {self.body!r}: point")
+        normal = np.array(_frozen(self.normal, (3,), f"contact on {self.body!r}: normal"))
+        norm = float(np.linalg.norm(normal))
+        if abs(norm - 1.0) > NORMAL_UNIT_TOL:
+            raise GeometryError(
+                f"contact on {self.body!r}: normal must be a unit vector, got norm {norm:.6g}"
+            )
+        normal /= norm
+        normal.setflags(write=False)
+        object.__setattr__(self, "point", point)
+        object.__setattr__(self, "normal", normal)
+        object.__setattr__(self, "mu", _check_coefficient(self.mu, f"contact on {self.body!r}: mu"))
+        object.__setattr__(self, "type", ContactType(self.type))
+        torsional = _check_coefficient(self.torsional_mu,
+                                       f"contact on {self.body!r}: torsional_mu")
+        if self.type is ContactType.POINT and torsional != 0.0:
+            raise ProblemDefinitionError(
+                f"contact on {self.body!r}: torsional_mu={torsional} needs type 'soft'"
+            )
+        object.__setattr__(self, "torsional_mu", torsional)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GraspObject:
+    """The grasped object as the analysis sees it.
+
+    Attributes
+    ----------
+    name
+        Free-form label (a built-in name or a mesh path).
+    center_of_mass
+        (3,) float, [m], world frame: reference point of the object wrench.
+    rho
+        [m], characteristic length: object torques are divided by ρ so that they weigh like
+        forces (max distance from the centre of mass to the surface, for meshes).
+    """
+
+    name: str
+    center_of_mass: FloatArray
+    rho: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center_of_mass",
+                           _frozen(self.center_of_mass, (3,), "object center_of_mass"))
+        rho = float(self.rho)
+        if not np.isfinite(rho) or rho <= 0.0:
+            raise ProblemDefinitionError(f"object rho must be finite and > 0 [m], got {rho}")
+        object.__setattr__(self, "rho", rho)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Grasp:
+    """A hand posture in contact with an object.
+
+    Attributes
+    ----------
+    id
+        Identifier, unique within a grasp file.
+    joint_values
+        Joint name → value [rad for hinges, m for slides]; must name every hand joint.
+    object
+        :class:`GraspObject`.
+    contacts
+        Contacts in file order (results keep this order).
+    base_pose
+        Pose of the hand's base body in the world.
+    """
+
+    id: str
+    joint_values: Mapping[str, float]
+    object: GraspObject
+    contacts: tuple[Contact, ...]
+    base_pose: Pose = field(default_factory=Pose.identity)
+
+    def __post_init__(self) -> None:
+        values = {}
+        for name, value in dict(self.joint_values).items():
+            value = float(value)
+            if not np.isfinite(value):
+                raise ProblemDefinitionError(f"grasp {self.id!r}: joint {name!r} is {value}")
+            values[str(name)] = value
+        object.__setattr__(self, "joint_values", MappingProxyType(values))
+        object.__setattr__(self, "contacts", tuple(self.contacts))
+        if not self.contacts:
+            raise ProblemDefinitionError(f"grasp {self.id!r} has no contacts")
+
+    @property
+    def contact_points(self) -> FloatArray:
+        """(k, 3) float, [m], world frame."""
+        return np.array([c.point for c in self.contacts])
+
+    @property
+    def contact_normals(self) -> FloatArray:
+        """(k, 3) float, unit, world frame, hand → object."""
+        return np.array([c.normal for c in self.contacts])

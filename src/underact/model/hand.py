@@ -1,0 +1,397 @@
+"""Hands from MJCF, through MuJoCo: joints, springs, limits, tendons, actuation, Jacobians.
+
+MuJoCo owns the kinematics: tendon moment arms come from its tendon Jacobian ``ten_J`` (stored
+sparse in MuJoCo ≥ 3.3/4) and contact Jacobians from ``mj_jac``; nothing here re-derives them.
+
+Conventions (see ``docs/conventions.md``):
+
+* generalised coordinates are MuJoCo's, in ``nv`` order; only hinge and slide joints are allowed
+  (so ``nq == nv``);
+* the base body (the single child of the world) carries no joint; a grasp poses it;
+* ``tendon_jacobian = ∂L/∂q`` [m/rad or m/m]; a tension δ ≥ 0 yields the joint torque
+  ``τ = −(∂L/∂q)ᵀ δ``: pulling shortens the tendon;
+* spring torque ``τ_spring = −K (q − q_rest)`` with K from ``stiffness`` and q_rest from
+  ``springref`` (MuJoCo's ``qpos_spring``).
+
+Actuation
+---------
+An *actuator* is one nonnegative force input a [N] that pulls one or several tendons with fixed
+ratios (pulley coactuation): tendon tensions ``δ = R a`` with ``R`` (n_tendon, n_actuator) ≥ 0.
+Actuators come from, in this order:
+
+1. ``<custom><text name="underact:coactuation:NAME" data="TENDON:RATIO TENDON:RATIO ..."/>``;
+2. MuJoCo actuators with a tendon transmission (ratio = ``gear[0]``, must be > 0);
+3. every tendon that neither of the above drives, as its own actuator named like the tendon.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from underact.exceptions import ModelError, format_choices
+from underact.model.pose import Pose
+from underact.typed import BoolArray, FloatArray
+from underact.warnings import ModelWarning
+
+__all__ = ["Actuation", "Hand", "HandKinematics", "JointType"]
+
+COACTUATION_PREFIX = "underact:coactuation:"
+JointType = str  # "hinge" | "slide"
+_JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Actuation:
+    """Force inputs of a hand and how they load its tendons.
+
+    Attributes
+    ----------
+    actuator_names
+        (n_actuator,) names of the force inputs.
+    tendon_ratio
+        (n_tendon, n_actuator) float, ≥ 0: tendon tensions ``δ = tendon_ratio @ a`` [N].
+    """
+
+    actuator_names: tuple[str, ...]
+    tendon_ratio: FloatArray
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class HandKinematics:
+    """Everything the mechanics layer needs about one hand posture (plain arrays, no MuJoCo).
+
+    Attributes
+    ----------
+    joint_values
+        (nv,) float, [rad | m], MuJoCo nv order.
+    tendon_jacobian
+        (n_tendon, nv) float, ∂L/∂q [m/rad | m/m].
+    contact_jacobians
+        (k, 6, nv) float, world-aligned Jacobian of each contact point as a point fixed on its
+        body: rows 0–2 linear velocity [m/rad | m/m], rows 3–5 angular velocity [rad/rad | rad/m].
+    spring_torque
+        (nv,) float, ``−K (q − q_rest)`` [N·m | N].
+    at_lower_limit, at_upper_limit
+        (nv,) bool: joint rests on that limit (within the tolerance passed in).
+    """
+
+    joint_values: FloatArray
+    tendon_jacobian: FloatArray
+    contact_jacobians: FloatArray
+    spring_torque: FloatArray
+    at_lower_limit: BoolArray
+    at_upper_limit: BoolArray
+
+
+def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int, fallback: str) -> str:
+    name = mujoco.mj_id2name(model, obj, index)
+    return name if name else f"{fallback}{index}"
+
+
+class Hand:
+    """A compliant tendon hand loaded from MJCF.
+
+    Not thread-safe: it owns one ``MjData`` scratch buffer. Use one ``Hand`` per thread/process.
+
+    Parameters
+    ----------
+    model
+        A compiled MuJoCo model; use :meth:`from_file` or :meth:`from_xml_string`.
+    source
+        Where the model came from (a path or ``"<string>"``), used in error messages.
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, source: str, xml: str | None = None) -> None:
+        self._model = model
+        self._data = mujoco.MjData(model)
+        self.source = source
+        self._xml = xml
+        self._check_joints()
+        self.base_body = self._find_base()
+        self._base_id = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.base_body))
+        self.joint_names = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
+                                 for j in range(model.njnt))
+        self.joint_types = tuple(_JOINT_TYPES[int(t)] for t in model.jnt_type)
+        self.body_names = tuple(_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body")
+                                for b in range(1, model.nbody))
+        self.tendon_names = tuple(_name(model, mujoco.mjtObj.mjOBJ_TENDON, t, "tendon")
+                                  for t in range(model.ntendon))
+        self.actuation = self._build_actuation()
+        self._warn_ignored_tendon_physics()
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def from_file(cls, path: str | Path) -> Hand:
+        """Load an MJCF (or URDF, which MuJoCo compiles) file.
+
+        Raises
+        ------
+        ModelError
+            The file is missing, does not compile, or uses unsupported joints.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(f"{path}: hand file not found")
+        try:
+            model = mujoco.MjModel.from_xml_path(str(path))
+        except ValueError as err:
+            raise ModelError(f"{path}: MuJoCo could not compile the hand: {err}") from err
+        return cls(model, source=str(path))
+
+    @classmethod
+    def from_xml_string(cls, xml: str, *, source: str = "<string>") -> Hand:
+        """Compile an MJCF string (assets must be inline or absolute paths).
+
+        Raises
+        ------
+        ModelError
+            The XML does not compile or uses unsupported joints.
+        """
+        try:
+            model = mujoco.MjModel.from_xml_string(xml)
+        except ValueError as err:
+            raise ModelError(f"{source}: MuJoCo could not compile the hand: {err}") from err
+        return cls(model, source=source, xml=xml)
+
+    def __reduce__(self) -> tuple[object, tuple[str, ...]]:
+        if self._xml is not None:
+            return (_hand_from_xml, (self._xml, self.source))
+        return (Hand.from_file, (self.source,))
+
+    # ------------------------------------------------------------------ validation
+    def _check_joints(self) -> None:
+        bad = [f"{_name(self._model, mujoco.mjtObj.mjOBJ_JOINT, j, 'joint')} "
+               f"({mujoco.mjtJoint(int(t)).name})"
+               for j, t in enumerate(self._model.jnt_type) if int(t) not in _JOINT_TYPES]
+        if bad:
+            raise ModelError(
+                f"{self.source}: only hinge and slide joints are supported; found "
+                + ", ".join(bad) + ". The base is posed by the grasp's base_pose, so remove "
+                "free joints; model ball joints as three hinges."
+            )
+
+    def _find_base(self) -> str:
+        model = self._model
+        roots = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
+        names = [_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in roots]
+        if len(roots) != 1:
+            raise ModelError(
+                f"{self.source}: the hand needs exactly one body under <worldbody> (its base), "
+                f"found {len(roots)}: {format_choices(names)}"
+            )
+        if model.body_jntnum[roots[0]] != 0:
+            raise ModelError(f"{self.source}: base body {names[0]!r} must have no joints")
+        return names[0]
+
+    def _build_actuation(self) -> Actuation:
+        model = self._model
+        columns: list[FloatArray] = []
+        names: list[str] = []
+        for index in range(model.ntext):
+            text_name = _name(model, mujoco.mjtObj.mjOBJ_TEXT, index, "text")
+            if text_name.startswith(COACTUATION_PREFIX):
+                names.append(text_name[len(COACTUATION_PREFIX):])
+                columns.append(self._parse_coactuation(text_name, _text_data(model, index)))
+        for index in range(model.nu):
+            if int(model.actuator_trntype[index]) != int(mujoco.mjtTrn.mjTRN_TENDON):
+                actuator = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator")
+                warnings.warn(
+                    f"{self.source}: actuator {actuator!r} does not act on a tendon; "
+                    "the tendon equilibrium analysis ignores it", ModelWarning, stacklevel=3)
+                continue
+            names.append(_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator"))
+            columns.append(self._actuator_column(index))
+        driven = np.zeros(model.ntendon, dtype=bool)
+        for column in columns:
+            driven |= column > 0
+        for tendon in np.flatnonzero(~driven):
+            names.append(self.tendon_names[tendon])
+            column = np.zeros(model.ntendon)
+            column[tendon] = 1.0
+            columns.append(column)
+        if len(set(names)) != len(names):
+            raise ModelError(f"{self.source}: actuator names must be unique, got {names}")
+        ratio = np.column_stack(columns) if columns else np.zeros((model.ntendon, 0))
+        ratio.setflags(write=False)
+        return Actuation(actuator_names=tuple(names), tendon_ratio=ratio)
+
+    def _parse_coactuation(self, text_name: str, data: str) -> FloatArray:
+        column = np.zeros(self._model.ntendon)
+        where = f"{self.source}: <text name={text_name!r}>"
+        for item in data.split():
+            tendon, _, ratio_text = item.partition(":")
+            if tendon not in self.tendon_names:
+                raise ModelError(f"{where}: unknown tendon {tendon!r}; valid tendons: "
+                                 f"{format_choices(self.tendon_names)}")
+            try:
+                ratio = float(ratio_text)
+            except ValueError as err:
+                raise ModelError(f"{where}: ratio of {tendon!r} is not a number: "
+                                 f"{ratio_text!r}") from err
+            if not np.isfinite(ratio) or ratio <= 0:
+                raise ModelError(f"{where}: ratio of {tendon!r} must be > 0, got {ratio}")
+            column[self.tendon_names.index(tendon)] += ratio
+        if not column.any():
+            raise ModelError(f"{where}: data must list TENDON:RATIO pairs, got {data!r}")
+        return column
+
+    def _actuator_column(self, index: int) -> FloatArray:
+        gear = float(self._model.actuator_gear[index, 0])
+        if not gear > 0:
+            name = _name(self._model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator")
+            raise ModelError(f"{self.source}: actuator {name!r}: tendon gear must be > 0 "
+                             f"(a tendon can only pull), got {gear}")
+        column = np.zeros(self._model.ntendon)
+        column[int(self._model.actuator_trnid[index, 0])] = gear
+        return column
+
+    def _warn_ignored_tendon_physics(self) -> None:
+        stiff = [self.tendon_names[t] for t in np.flatnonzero(self._model.tendon_stiffness)]
+        if stiff:
+            warnings.warn(f"{self.source}: tendon stiffness of {stiff} is ignored by the "
+                          "analysis (tensions are inputs or unknowns)", ModelWarning, stacklevel=3)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def nv(self) -> int:
+        """Number of generalised coordinates (joints)."""
+        return int(self._model.nv)
+
+    @property
+    def joint_ranges(self) -> FloatArray:
+        """(nv, 2) float, [rad | m]: (lower, upper); ±inf where the joint is not limited."""
+        ranges = np.array(self._model.jnt_range, dtype=float)
+        unlimited = ~np.asarray(self._model.jnt_limited, dtype=bool)
+        ranges[unlimited] = (-np.inf, np.inf)
+        return ranges
+
+    @property
+    def joint_stiffness(self) -> FloatArray:
+        """(nv,) float, [N·m/rad | N/m]: joint spring stiffness K (diagonal)."""
+        return np.array(self._model.jnt_stiffness, dtype=float)
+
+    @property
+    def spring_reference(self) -> FloatArray:
+        """(nv,) float, [rad | m]: spring rest positions q_rest (``springref``)."""
+        return np.array(self._model.qpos_spring, dtype=float)
+
+    @property
+    def actuator_names(self) -> tuple[str, ...]:
+        """Names of the force inputs (see :class:`Actuation`)."""
+        return self.actuation.actuator_names
+
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The underlying MuJoCo model (read it, do not modify it)."""
+        return self._model
+
+    # ------------------------------------------------------------------ names
+    def joint_vector(self, values: Mapping[str, float], *, what: str = "joint values") -> FloatArray:
+        """Order a joint-name mapping into an (nv,) vector; every joint must be given.
+
+        Raises
+        ------
+        ModelError
+            Unknown or missing joint names (the message lists the valid ones).
+        """
+        unknown = sorted(set(values) - set(self.joint_names))
+        if unknown:
+            raise ModelError(f"{what}: unknown joints {unknown}; {self.source} has joints "
+                             f"{format_choices(self.joint_names)}")
+        missing = [name for name in self.joint_names if name not in values]
+        if missing:
+            raise ModelError(f"{what}: missing joints {missing}; every joint of {self.source} "
+                             "needs a value")
+        return np.array([float(values[name]) for name in self.joint_names])
+
+    def body_id(self, name: str) -> int:
+        """MuJoCo id of a hand body.
+
+        Raises
+        ------
+        ModelError
+            Unknown body (the message lists the valid ones).
+        """
+        if name not in self.body_names:
+            raise ModelError(f"unknown body {name!r}; {self.source} has bodies "
+                             f"{format_choices(self.body_names)}")
+        return self.body_names.index(name) + 1
+
+    # ------------------------------------------------------------------ kinematics
+    def compute_kinematics(
+        self,
+        joint_values: FloatArray,
+        *,
+        base_pose: Pose,
+        contact_bodies: Sequence[str],
+        contact_points: FloatArray,
+        limit_tolerance: float,
+    ) -> HandKinematics:
+        """Posture-dependent quantities at ``joint_values`` with the base at ``base_pose``.
+
+        Parameters
+        ----------
+        joint_values
+            (nv,) float, [rad | m].
+        base_pose
+            Pose of the base body in the world.
+        contact_bodies
+            (k,) hand body names.
+        contact_points
+            (k, 3) float, [m], world frame.
+        limit_tolerance
+            [rad | m]: a joint this close to a limit rests on it.
+        """
+        model, data = self._model, self._data
+        q = np.asarray(joint_values, dtype=float)
+        if q.shape != (model.nv,):
+            raise ModelError(f"joint_values must have shape ({model.nv},), got {q.shape}")
+        body_ids = [self.body_id(name) for name in contact_bodies]
+        model.body_pos[self._base_id] = base_pose.position
+        model.body_quat[self._base_id] = base_pose.quaternion
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_tendon(model, data)
+        jacobians = np.zeros((len(body_ids), 6, model.nv))
+        for k, (body, point) in enumerate(zip(body_ids, contact_points, strict=True)):
+            mujoco.mj_jac(model, data, jacobians[k, :3], jacobians[k, 3:],
+                          np.asarray(point, dtype=float), body)
+        ranges = self.joint_ranges
+        return HandKinematics(
+            joint_values=q.copy(),
+            tendon_jacobian=self._dense_tendon_jacobian(),
+            contact_jacobians=jacobians,
+            spring_torque=-self.joint_stiffness * (q - self.spring_reference),
+            at_lower_limit=q <= ranges[:, 0] + limit_tolerance,
+            at_upper_limit=q >= ranges[:, 1] - limit_tolerance,
+        )
+
+    def _dense_tendon_jacobian(self) -> FloatArray:
+        """(n_tendon, nv) from MuJoCo's sparse ``ten_J`` (rownnz/rowadr/colind on the model)."""
+        model, data = self._model, self._data
+        dense = np.zeros((model.ntendon, model.nv))
+        values = np.asarray(data.ten_J).ravel()
+        if values.size == model.ntendon * model.nv and not hasattr(model, "ten_J_rownnz"):
+            return values.reshape(model.ntendon, model.nv).copy()
+        for row in range(model.ntendon):
+            start, count = int(model.ten_J_rowadr[row]), int(model.ten_J_rownnz[row])
+            dense[row, model.ten_J_colind[start:start + count]] = values[start:start + count]
+        return dense
+
+
+def _text_data(model: mujoco.MjModel, index: int) -> str:
+    start = int(model.text_adr[index])
+    size = int(model.text_size[index])
+    raw = bytes(model.text_data[start:start + size])
+    return raw.split(b"\x00", 1)[0].decode()
+
+
+def _hand_from_xml(xml: str, source: str) -> Hand:
+    return Hand.from_xml_string(xml, source=source)

@@ -1,0 +1,59 @@
+"""Rigid poses: position [m] and unit quaternion (w, x, y, z), MuJoCo's convention."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from underact.exceptions import GeometryError
+from underact.typed import FloatArray
+
+__all__ = ["Pose"]
+
+
+def _frozen(values: object, shape: tuple[int, ...], what: str) -> FloatArray:
+    try:
+        array = np.array(values, dtype=float).reshape(shape)
+    except (TypeError, ValueError) as err:
+        raise GeometryError(f"{what} must be {shape} numbers, got {values!r}") from err
+    if not np.all(np.isfinite(array)):
+        raise GeometryError(f"{what} must be finite, got {array.tolist()}")
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """Pose of a frame in the world.
+
+    Attributes
+    ----------
+    position
+        (3,) float, [m], world frame: origin of the posed frame.
+    quaternion
+        (4,) float, unit (w, x, y, z): rotation from the posed frame to world (R_world_frame).
+    """
+
+    position: FloatArray = field(default_factory=lambda: np.zeros(3))
+    quaternion: FloatArray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+
+    def __post_init__(self) -> None:
+        position = _frozen(self.position, (3,), "pose position")
+        quaternion = _frozen(self.quaternion, (4,), "pose quaternion")
+        norm = float(np.linalg.norm(quaternion))
+        if abs(norm - 1.0) > 1e-6:
+            raise GeometryError(f"pose quaternion must have unit norm, got norm {norm:.6g}")
+        quaternion = quaternion / norm
+        quaternion.setflags(write=False)
+        object.__setattr__(self, "position", position)
+        object.__setattr__(self, "quaternion", quaternion)
+
+    @classmethod
+    def identity(cls) -> Pose:
+        """The world frame itself."""
+        return cls()
+
+    def to_dict(self) -> dict[str, list[float]]:
+        """Plain-JSON form."""
+        return {"position": self.position.tolist(), "quaternion": self.quaternion.tolist()}

@@ -1,0 +1,238 @@
+r"""The canonical per-grasp problem, the solver report vocabulary and the backend protocol.
+
+Every backend solves the same problem
+
+.. math::
+
+    \min_x \tfrac12 \|M x\|^2 \quad \text{s.t.} \quad A x = b, \quad x \ge 0,
+
+and returns one of four statuses. ``INFEASIBLE`` is only ever returned together with a Farkas
+certificate y that :func:`check_farkas_certificate` accepted: ``Aᵀy ≤ 0`` (to tolerance) and
+``bᵀy > 0``, which proves that no ``x ≥ 0`` satisfies ``A x = b``. A backend that merely stopped
+reports ``ITERATION_LIMIT`` or ``NUMERICAL_ERROR``, which the analysis turns into an error, never
+into a physical verdict.
+
+Multiplier convention (all backends): the Lagrangian is
+``L = ½|Mx|² + νᵀ(Ax − b) − zᵀx``, so at an optimum ``MᵀMx + Aᵀν = z ≥ 0`` and ``zᵀx = 0``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Protocol
+
+import numpy as np
+
+from underact.exceptions import ProblemDefinitionError
+from underact.typed import FloatArray
+
+__all__ = [
+    "NonnegativeQP",
+    "QPBackend",
+    "QPSolution",
+    "SolverReport",
+    "SolverStatus",
+    "check_farkas_certificate",
+    "farkas_margin",
+]
+
+
+class SolverStatus(StrEnum):
+    """What the backend established. Only ``OPTIMAL`` and ``INFEASIBLE`` are answers."""
+
+    OPTIMAL = "optimal"
+    INFEASIBLE = "infeasible"  # certified by a verified Farkas vector, never merely claimed
+    ITERATION_LIMIT = "iteration_limit"
+    NUMERICAL_ERROR = "numerical_error"
+
+    @property
+    def is_answer(self) -> bool:
+        """True for the two statuses that carry a physical meaning."""
+        return self in (SolverStatus.OPTIMAL, SolverStatus.INFEASIBLE)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SolverReport:
+    """How one solve went.
+
+    Attributes
+    ----------
+    backend
+        Backend name, e.g. ``"nnls"``.
+    status
+        Our status vocabulary (see :class:`SolverStatus`).
+    raw_status
+        The backend's own status string, kept verbatim for bug reports.
+    iterations
+        Iterations reported by the backend (``-1`` when it does not report them).
+    solve_time_s
+        Wall time spent inside the backend [s].
+    message
+        Human-readable detail, e.g. why a claimed infeasibility was rejected.
+    """
+
+    backend: str
+    status: SolverStatus
+    raw_status: str
+    iterations: int
+    solve_time_s: float
+    message: str = ""
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-JSON form."""
+        return {
+            "backend": self.backend,
+            "status": self.status.value,
+            "raw_status": self.raw_status,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time_s,
+            "message": self.message,
+        }
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class NonnegativeQP:
+    """``min ½|M x|²  s.t.  A x = b,  x ≥ 0``, with the equality rows already scaled.
+
+    Attributes
+    ----------
+    objective_matrix
+        (p, n) float, M.
+    equality_matrix
+        (q, n) float, A; rows scaled to comparable magnitude by the problem builder.
+    equality_rhs
+        (q,) float, b, scaled like A.
+    feasibility_tol
+        Largest accepted ``max|A x − b|`` (same scaled units as b).
+    """
+
+    objective_matrix: FloatArray
+    equality_matrix: FloatArray
+    equality_rhs: FloatArray
+    feasibility_tol: float
+
+    def __post_init__(self) -> None:
+        p_n = self.objective_matrix.shape
+        q_n = self.equality_matrix.shape
+        if len(p_n) != 2 or len(q_n) != 2 or p_n[1] != q_n[1]:
+            raise ProblemDefinitionError(f"M {p_n} and A {q_n} must be 2-D with equal columns")
+        if self.equality_rhs.shape != (q_n[0],):
+            raise ProblemDefinitionError(f"b {self.equality_rhs.shape} must be ({q_n[0]},)")
+        for name in ("objective_matrix", "equality_matrix", "equality_rhs"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ProblemDefinitionError(f"{name} contains NaN or inf")
+
+    @property
+    def num_variables(self) -> int:
+        """n, the number of nonnegative variables."""
+        return int(self.equality_matrix.shape[1])
+
+
+def _nan(n: int) -> FloatArray:
+    return np.full(n, np.nan)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class QPSolution:
+    """A backend's answer.
+
+    Attributes
+    ----------
+    report
+        Status and diagnostics.
+    x
+        (n,) float; NaN unless ``report.status`` is ``OPTIMAL``.
+    multipliers
+        (q,) float, ν in the convention of this module; NaN when unavailable.
+    certificate
+        (q,) float, Farkas y normalised to ``bᵀy = 1``; NaN unless ``INFEASIBLE``.
+    """
+
+    report: SolverReport
+    x: FloatArray
+    multipliers: FloatArray
+    certificate: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    @classmethod
+    def failed(cls, problem: NonnegativeQP, report: SolverReport) -> QPSolution:
+        """A solution that carries no answer, only the report."""
+        q = problem.equality_matrix.shape[0]
+        return cls(report=report, x=_nan(problem.num_variables), multipliers=_nan(q),
+                   certificate=_nan(q))
+
+
+class QPBackend(Protocol):
+    """What a solver adapter provides."""
+
+    name: str
+
+    def solve(self, problem: NonnegativeQP) -> QPSolution:
+        """Solve ``problem``; never raise for a physical outcome, only for a crash."""
+        ...
+
+
+def farkas_margin(problem: NonnegativeQP, y: FloatArray) -> float:
+    """Certified lower bound on ``min_{x≥0} |A x − b|₂`` given a candidate y (scaled units).
+
+    If ``Aᵀy ≤ 0`` then for every ``x ≥ 0``: ``|Ax − b|·|y| ≥ yᵀ(b − Ax) ≥ bᵀy``.
+    """
+    norm_y = float(np.linalg.norm(y))
+    if not np.isfinite(norm_y) or norm_y == 0.0:
+        return 0.0
+    return float(problem.equality_rhs @ y) / norm_y
+
+
+def check_farkas_certificate(problem: NonnegativeQP, y: FloatArray, *, rel_tol: float) -> bool:
+    """Accept y as a proof that ``A x = b, x ≥ 0`` has no solution.
+
+    Conditions: ``max(Aᵀy) ≤ rel_tol·|A|₂·|y|`` and the margin ``bᵀy/|y|`` exceeds the problem's
+    feasibility tolerance (so the proof is about more than rounding noise).
+    """
+    if y.shape != problem.equality_rhs.shape or not np.all(np.isfinite(y)):
+        return False
+    norm_y = float(np.linalg.norm(y))
+    if norm_y == 0.0:
+        return False
+    norm_a = float(np.linalg.norm(problem.equality_matrix, 2))
+    worst = float(np.max(problem.equality_matrix.T @ y, initial=-np.inf))
+    if worst > rel_tol * norm_a * norm_y:
+        return False
+    return farkas_margin(problem, y) > problem.feasibility_tol
+
+
+def normalise_certificate(problem: NonnegativeQP, y: FloatArray) -> FloatArray:
+    """Scale a Farkas vector so that ``bᵀy = 1``."""
+    return y / float(problem.equality_rhs @ y)
+
+
+def equality_violation(problem: NonnegativeQP, x: FloatArray) -> float:
+    """``max|A x − b|`` in the problem's scaled units."""
+    return float(np.max(np.abs(problem.equality_matrix @ x - problem.equality_rhs), initial=0.0))
+
+
+def build_solution(
+    problem: NonnegativeQP,
+    *,
+    backend: str,
+    status: SolverStatus,
+    raw_status: str,
+    iterations: int,
+    started_at: float,
+    message: str = "",
+    x: FloatArray | None = None,
+    multipliers: FloatArray | None = None,
+    certificate: FloatArray | None = None,
+) -> QPSolution:
+    """Assemble a :class:`QPSolution` once, filling whatever is absent with NaN."""
+    n, q = problem.num_variables, problem.equality_rhs.shape[0]
+    report = SolverReport(backend=backend, status=status, raw_status=raw_status,
+                          iterations=iterations, solve_time_s=time.perf_counter() - started_at,
+                          message=message)
+    return QPSolution(
+        report=report,
+        x=x if x is not None else _nan(n),
+        multipliers=multipliers if multipliers is not None else _nan(q),
+        certificate=certificate if certificate is not None else _nan(q),
+    )
