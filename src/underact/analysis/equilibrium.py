@@ -1,0 +1,115 @@
+"""Solve grasp equilibrium problems into results (paper §3): the public analysis entry points."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Literal
+
+from underact.analysis.actuation import ActuationMode
+from underact.analysis.problem import (
+    DEFAULT_FRICTION_EDGES,
+    EquilibriumProblem,
+    build_equilibrium_problem,
+)
+from underact.analysis.result import EquilibriumResult, Verdict, build_result
+from underact.exceptions import SolverError
+from underact.model.grasp import Grasp
+from underact.model.hand import Hand
+from underact.solvers import QPBackend, make_backend
+from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
+
+__all__ = ["analyze_grasp", "analyze_grasps", "solve_equilibrium_problem"]
+
+OnFailure = Literal["raise", "record"]
+
+
+def solve_equilibrium_problem(
+    problem: EquilibriumProblem,
+    *,
+    backend: str | QPBackend = "nnls",
+    on_failure: OnFailure = "raise",
+) -> EquilibriumResult:
+    """Solve a built problem.
+
+    Parameters
+    ----------
+    problem
+        From :func:`~underact.analysis.problem.build_equilibrium_problem`.
+    backend
+        Backend name (``"nnls"``, ``"piqp"``, ``"clarabel"``) or an instance.
+    on_failure
+        ``"raise"``: a solver that gives no answer raises :class:`SolverError`;
+        ``"record"``: it yields a result with verdict ``indeterminate`` (for batch runs).
+
+    Raises
+    ------
+    SolverError
+        The backend crashed, or (with ``on_failure="raise"``) did not reach an answer.
+    SolverNotAvailable
+        Unknown or uninstalled backend name.
+    """
+    solver = make_backend(backend, tolerances=problem.tolerances) if isinstance(
+        backend, str) else backend
+    try:
+        solution = solver.solve(problem.qp)
+    except (ArithmeticError, ValueError, RuntimeError) as err:
+        raise SolverError(f"grasp {problem.grasp_id!r}: backend {solver.name!r} crashed: "
+                          f"{err}") from err
+    result = build_result(problem, solution)
+    if result.verdict is Verdict.INDETERMINATE and on_failure == "raise":
+        report = solution.report
+        raise SolverError(
+            f"grasp {problem.grasp_id!r}: backend {report.backend!r} gave no answer "
+            f"({report.status.value}, raw {report.raw_status!r}) {report.message}".rstrip()
+            + "; try backend='clarabel' or report the grasp")
+    return result
+
+
+def analyze_grasp(
+    hand: Hand,
+    grasp: Grasp,
+    *,
+    actuation: ActuationMode,
+    backend: str | QPBackend = "nnls",
+    friction_edges: int = DEFAULT_FRICTION_EDGES,
+    tolerances: Tolerances = DEFAULT_TOLERANCES,
+    on_failure: OnFailure = "raise",
+) -> EquilibriumResult:
+    """Analyse one grasp: build its equilibrium QP (eq 7–8) and solve it into a verdict.
+
+    Examples
+    --------
+    >>> import underact
+    >>> hand, grasps = underact.load_demo()
+    >>> result = underact.analyze_grasp(hand, grasps[0],
+    ...                                 actuation=underact.GivenTension({"hand": 10.0}))
+    >>> result.verdict.value
+    'stable'
+    """
+    problem = build_equilibrium_problem(hand, grasp, actuation=actuation,
+                                        friction_edges=friction_edges, tolerances=tolerances)
+    return solve_equilibrium_problem(problem, backend=backend, on_failure=on_failure)
+
+
+def analyze_grasps(
+    hand: Hand,
+    grasps: Iterable[Grasp],
+    *,
+    actuation: ActuationMode,
+    backend: str = "nnls",
+    friction_edges: int = DEFAULT_FRICTION_EDGES,
+    tolerances: Tolerances = DEFAULT_TOLERANCES,
+    on_failure: OnFailure = "record",
+    progress: Callable[[EquilibriumResult], None] | None = None,
+) -> list[EquilibriumResult]:
+    """Analyse many grasps with one backend instance; failures recorded by default."""
+    solver = make_backend(backend, tolerances=tolerances)
+    results = []
+    for grasp in grasps:
+        result = analyze_grasp(hand, grasp, actuation=actuation, backend=solver,
+                               friction_edges=friction_edges, tolerances=tolerances,
+                               on_failure=on_failure)
+        results.append(result)
+        if progress is not None:
+            progress(result)
+    return results

@@ -1,0 +1,290 @@
+"""Results of the equilibrium analysis: a verdict, forces, and a self-check.
+
+Verdict rules (DESIGN.md):
+
+* ``slip``: the joint equilibrium cannot be met by any legal contact forces, *certified* by a
+  verified Farkas vector (see :mod:`underact.solvers.base`);
+* ``unbalanced``: feasible, residual object wrench norm above
+  ``stable_wrench_rel × actuation_scale``;
+* ``stable``: feasible, residual at or below it;
+* ``indeterminate``: the solver did not answer (never turned into one of the above).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+
+from underact.analysis.problem import EquilibriumProblem
+from underact.solvers.base import QPSolution, SolverReport, SolverStatus
+from underact.typed import FloatArray
+
+__all__ = ["EquilibriumResiduals", "EquilibriumResult", "Verdict", "build_result"]
+
+
+class Verdict(StrEnum):
+    """Physical outcome of a grasp analysis."""
+
+    STABLE = "stable"
+    UNBALANCED = "unbalanced"
+    SLIP = "slip"
+    INDETERMINATE = "indeterminate"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EquilibriumResiduals:
+    """How well a result satisfies its own problem, recomputed from the problem data.
+
+    Every field is ``inf`` when undefined for the verdict (e.g. forces of a slipping grasp).
+
+    Attributes
+    ----------
+    joint_equilibrium
+        max_j |row residual| / (ℓ_j F), dimensionless (feasible results).
+    nonnegativity
+        max(−x, 0) [N | N·m].
+    objective
+        |recomputed ‖Gβ‖² − reported| / F², dimensionless.
+    stationarity
+        max(−(MᵀMx + Aᵀν), 0), dimensionless, ν estimated when the backend gives none.
+    complementarity
+        |xᵀ(MᵀMx + Aᵀν)|, dimensionless.
+    certificate
+        max(Aᵀy) / (|A|·|y|) for a slip certificate y.
+    """
+
+    joint_equilibrium: float
+    nonnegativity: float
+    objective: float
+    stationarity: float
+    complementarity: float
+    certificate: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EquilibriumResult:
+    """Outcome of one grasp's equilibrium analysis. Arrays are NaN where undefined.
+
+    Attributes
+    ----------
+    grasp_id
+        Grasp identifier.
+    verdict
+        :class:`Verdict`.
+    solver
+        :class:`~underact.solvers.base.SolverReport` (backend, status, raw status, time).
+    contact_bodies
+        (k,) hand body of each contact, grasp-file order.
+    contact_forces
+        (k, 3) float, [N], world: force the hand applies to the object at each contact.
+    normal_forces
+        (k,) float, [N]: ``contact_forces · n`` (≥ 0).
+    tangential_forces
+        (k, 3) float, [N], world: friction part of ``contact_forces``.
+    torsional_moments
+        (k,) float, [N·m]: soft-finger moment about n (0 for point contacts).
+    actuator_names, actuator_forces
+        (n_actuator,) names and forces a [N].
+    tendon_names, tendon_tensions
+        (n_tendon,) names and tensions δ = R a [N].
+    joint_names, limit_torques
+        (nv,) names and joint-limit reactions [N·m | N] (+ pushes towards larger q).
+    residual_force
+        (3,) float, [N], world: net force of the contacts on the object.
+    residual_torque
+        (3,) float, [N·m], world: net torque about the object's reference point.
+    residual_norm
+        [N], ``sqrt(|f|² + |τ/ρ|²)``, the quantity the verdict thresholds.
+    actuation_scale
+        F [N], the scale of the tolerances.
+    objective
+        [N²], ``|Gβ|²`` (torque rows over ρ).
+    infeasibility_margin
+        For ``slip``: certified lower bound, relative to F, on how far joint equilibrium is from
+        being met by any legal forces (rows scaled by ℓ_j F); 0 otherwise.
+    x
+        (n,) float: raw variable vector (see :class:`~underact.analysis.problem.VariableLayout`).
+    multipliers
+        (q,) float: equality multipliers ν (NaN if the backend gives none).
+    certificate
+        (q,) float: Farkas vector y (``bᵀy = 1``) for ``slip``, else NaN.
+    problem
+        The problem that was solved (plain arrays: pickles cheaply).
+    """
+
+    grasp_id: str
+    verdict: Verdict
+    solver: SolverReport
+    contact_bodies: tuple[str, ...]
+    contact_forces: FloatArray
+    normal_forces: FloatArray
+    tangential_forces: FloatArray
+    torsional_moments: FloatArray
+    actuator_names: tuple[str, ...]
+    actuator_forces: FloatArray
+    tendon_names: tuple[str, ...]
+    tendon_tensions: FloatArray
+    joint_names: tuple[str, ...]
+    limit_torques: FloatArray
+    residual_force: FloatArray
+    residual_torque: FloatArray
+    residual_norm: float
+    actuation_scale: float
+    objective: float
+    infeasibility_margin: float
+    x: FloatArray
+    multipliers: FloatArray
+    certificate: FloatArray
+    problem: EquilibriumProblem
+
+    @property
+    def is_stable(self) -> bool:
+        """True when the verdict is ``stable``."""
+        return self.verdict is Verdict.STABLE
+
+    @property
+    def is_feasible(self) -> bool:
+        """True for ``stable`` and ``unbalanced``."""
+        return self.verdict in (Verdict.STABLE, Verdict.UNBALANCED)
+
+    def compute_residuals(self) -> EquilibriumResiduals:
+        """Recheck this result against its problem (qpsolvers-style self-check)."""
+        return _compute_residuals(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The documented JSON form (``docs/analysis-json.md``); NaN becomes null."""
+        return {
+            "id": self.grasp_id,
+            "verdict": self.verdict.value,
+            "residual_force": _json(self.residual_force),
+            "residual_torque": _json(self.residual_torque),
+            "residual_norm": _json(self.residual_norm),
+            "actuation_scale": self.actuation_scale,
+            "objective": _json(self.objective),
+            "infeasibility_margin": self.infeasibility_margin,
+            "tendon_tensions": dict(zip(self.tendon_names, _json(self.tendon_tensions),
+                                        strict=True)),
+            "actuator_forces": dict(zip(self.actuator_names, _json(self.actuator_forces),
+                                        strict=True)),
+            "limit_torques": {name: value for name, value in
+                              zip(self.joint_names, _json(self.limit_torques), strict=True)
+                              if value != 0.0},
+            "contacts": [
+                {"body": body, "normal_force": _json(fn), "tangential_force": _json(ft),
+                 "torsional_moment": _json(mt)}
+                for body, fn, ft, mt in zip(self.contact_bodies, self.normal_forces,
+                                            self.tangential_forces, self.torsional_moments,
+                                            strict=True)
+            ],
+            "solver": self.solver.backend,
+            "status": self.solver.status.value,
+            "solver_report": self.solver.to_dict(),
+        }
+
+
+def _json(value: Any) -> Any:
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        scalar = float(array)
+        return scalar if math.isfinite(scalar) else None
+    return [_json(v) for v in array]
+
+
+def build_result(problem: EquilibriumProblem, solution: QPSolution) -> EquilibriumResult:
+    """Interpret a backend's solution physically; the only place verdicts are decided."""
+    status = solution.report.status
+    if status is SolverStatus.OPTIMAL:
+        return _feasible_result(problem, solution)
+    verdict = Verdict.SLIP if status is SolverStatus.INFEASIBLE else Verdict.INDETERMINATE
+    margin = 0.0
+    if verdict is Verdict.SLIP:
+        y = solution.certificate
+        margin = float(problem.qp.equality_rhs @ y) / float(np.linalg.norm(y))
+    return _assemble(problem, solution, verdict, np.full(problem.qp.num_variables, np.nan),
+                     margin)
+
+
+def _feasible_result(problem: EquilibriumProblem, solution: QPSolution) -> EquilibriumResult:
+    scaled_wrench = problem.qp.objective_matrix @ solution.x
+    norm = float(np.linalg.norm(scaled_wrench)) * problem.actuation_scale
+    threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
+    verdict = Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED
+    return _assemble(problem, solution, verdict, solution.x, 0.0)
+
+
+def _assemble(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
+              x: FloatArray, margin: float) -> EquilibriumResult:
+    layout = problem.layout
+    beta = x[layout.beta]
+    k = problem.contact_points.shape[0]
+    wrenches = np.zeros((k, 6))
+    np.add.at(wrenches, problem.contact_index, beta[:, None] * problem.generators)
+    forces, moments = wrenches[:, :3], wrenches[:, 3:]
+    normals = problem.contact_normals
+    normal_forces = np.einsum("ki,ki->k", forces, normals)
+    actuators = problem.actuator_offset.copy()
+    if layout.actuator.stop > layout.actuator.start:
+        actuators = actuators + x[layout.actuator]
+    limits = np.zeros(problem.num_joints)
+    np.add.at(limits, problem.limit_joint, problem.limit_sign * x[layout.limit])
+    arm = problem.contact_points - problem.object_center
+    residual_force = forces.sum(axis=0)
+    residual_torque = (np.cross(arm, forces) + moments).sum(axis=0)
+    wrench_norm = float(np.sqrt(residual_force @ residual_force
+                                + (residual_torque @ residual_torque) / problem.rho**2))
+    return EquilibriumResult(
+        grasp_id=problem.grasp_id, verdict=verdict, solver=solution.report,
+        contact_bodies=problem.contact_bodies, contact_forces=forces,
+        normal_forces=normal_forces,
+        tangential_forces=forces - normal_forces[:, None] * normals,
+        torsional_moments=np.einsum("ki,ki->k", moments, normals),
+        actuator_names=problem.actuator_names, actuator_forces=actuators,
+        tendon_names=problem.tendon_names, tendon_tensions=problem.tendon_ratio @ actuators,
+        joint_names=problem.joint_names, limit_torques=limits,
+        residual_force=residual_force, residual_torque=residual_torque,
+        residual_norm=wrench_norm, actuation_scale=problem.actuation_scale,
+        objective=wrench_norm**2, infeasibility_margin=margin, x=x,
+        multipliers=solution.multipliers, certificate=solution.certificate, problem=problem)
+
+
+def _compute_residuals(result: EquilibriumResult) -> EquilibriumResiduals:
+    qp = result.problem.qp
+    inf = math.inf
+    if result.verdict is Verdict.SLIP:
+        y = result.certificate
+        worst = float(np.max(qp.equality_matrix.T @ y))
+        scale = float(np.linalg.norm(qp.equality_matrix, 2) * np.linalg.norm(y))
+        return EquilibriumResiduals(joint_equilibrium=inf, nonnegativity=inf, objective=inf,
+                                    stationarity=inf, complementarity=inf,
+                                    certificate=max(worst, 0.0) / scale)
+    if not result.is_feasible:
+        return EquilibriumResiduals(joint_equilibrium=inf, nonnegativity=inf, objective=inf,
+                                    stationarity=inf, complementarity=inf, certificate=inf)
+    x, m, a = result.x, qp.objective_matrix, qp.equality_matrix
+    recomputed = float(np.sum((m @ x) ** 2)) * result.actuation_scale**2
+    gradient = m.T @ (m @ x)
+    nu = result.multipliers
+    if not np.all(np.isfinite(nu)):
+        nu = _estimate_multipliers(gradient, a, x)
+    reduced = gradient + a.T @ nu
+    return EquilibriumResiduals(
+        joint_equilibrium=float(np.max(np.abs(a @ x - qp.equality_rhs), initial=0.0)),
+        nonnegativity=float(max(-x.min(initial=0.0), 0.0)),
+        objective=abs(recomputed - result.objective) / result.actuation_scale**2,
+        stationarity=float(max(-reduced.min(initial=0.0), 0.0)),
+        complementarity=float(abs(x @ reduced)),
+        certificate=inf,
+    )
+
+
+def _estimate_multipliers(gradient: FloatArray, a: FloatArray, x: FloatArray) -> FloatArray:
+    """ν minimising |A_Sᵀν + ∇_S| on the support S of x (stationarity on the active set)."""
+    support = x > 1e-12 * max(float(np.max(x, initial=0.0)), 1.0)
+    if not support.any():
+        return np.zeros(a.shape[0])
+    nu, *_ = np.linalg.lstsq(a[:, support].T, -gradient[support], rcond=None)
+    return np.asarray(nu, dtype=float)

@@ -1,0 +1,79 @@
+r"""Linearised friction cones as wrench generators (paper eq 1–2, with D_i explicit).
+
+A contact wrench is a nonnegative combination of generators, ``c_i = Σ_k β_ik g_ik``, β ≥ 0.
+Each generator is a 6-vector in the world frame: the force the hand applies to the object (3)
+and the moment about the contact point (3).
+
+* point contact, μ > 0: m edges ``n + μ (cos φ_k t1 + sin φ_k t2)``, ``φ_k = 2πk/m``
+  (the inscribed polygon: contains every force whose tangential part is ≤ μ cos(π/m) f_n);
+* point contact, μ = 0: one generator, n;
+* soft finger adds two torsion generators ``(n, ±γ n)`` with γ = torsional_mu [m]: a linear,
+  conservative (inscribed) model of the limit surface ``|f_t|/μ + |m_n|/γ ≤ f_n``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from underact.exceptions import ProblemDefinitionError
+from underact.typed import BoolArray, FloatArray, IntArray
+
+__all__ = ["build_contact_generators"]
+
+
+def build_contact_generators(
+    frames: FloatArray,
+    mu: FloatArray,
+    torsional_mu: FloatArray,
+    *,
+    num_edges: int,
+) -> tuple[FloatArray, IntArray]:
+    """Wrench generators of all contacts, stacked.
+
+    Parameters
+    ----------
+    frames
+        (k, 3, 3) float, world: contact frames from :func:`compute_contact_frames`.
+    mu
+        (k,) float, ≥ 0: Coulomb coefficients.
+    torsional_mu
+        (k,) float, [m], ≥ 0: soft-finger torsion coefficients (0 for point contacts).
+    num_edges
+        m ≥ 3, edges of each friction polygon.
+
+    Returns
+    -------
+    generators
+        (g, 6) float, world: [force (N per unit β); moment about the contact point (N·m)].
+    contact_index
+        (g,) int: which contact each generator belongs to (generators are grouped by contact,
+        in contact order).
+    """
+    if num_edges < 3:
+        raise ProblemDefinitionError(f"friction cones need at least 3 edges, got {num_edges}")
+    mu = np.asarray(mu, dtype=float)
+    torsional = np.asarray(torsional_mu, dtype=float)
+    k = frames.shape[0]
+    if mu.shape != (k,) or torsional.shape != (k,):
+        raise ProblemDefinitionError("mu and torsional_mu need one value per contact")
+    n, t1, t2 = frames[:, :, 0], frames[:, :, 1], frames[:, :, 2]
+    phi = 2.0 * np.pi * np.arange(num_edges) / num_edges
+    tangent = np.cos(phi)[None, :, None] * t1[:, None] + np.sin(phi)[None, :, None] * t2[:, None]
+    edge_force = n[:, None, :] + mu[:, None, None] * tangent  # (k, m, 3)
+    torsion_moment = np.stack((torsional, -torsional), axis=1)[:, :, None] * n[:, None, :]
+    generators = np.zeros((k, num_edges + 2, 6))
+    generators[:, :num_edges, :3] = edge_force
+    generators[:, num_edges:, :3] = n[:, None, :]
+    generators[:, num_edges:, 3:] = torsion_moment
+    keep = _generator_mask(mu, torsional, num_edges)
+    contact_index = np.broadcast_to(np.arange(k)[:, None], keep.shape)[keep]
+    return generators[keep], contact_index.astype(np.intp)
+
+
+def _generator_mask(mu: FloatArray, torsional: FloatArray, num_edges: int) -> BoolArray:
+    """Which of the (k, m + 2) candidate generators exist."""
+    keep = np.zeros((mu.shape[0], num_edges + 2), dtype=bool)
+    keep[:, 0] = True
+    keep[:, 1:num_edges] = (mu > 0.0)[:, None]
+    keep[:, num_edges:] = (torsional > 0.0)[:, None]
+    return keep

@@ -1,0 +1,49 @@
+"""Contact frames: an orthonormal basis (n, t1, t2) per contact, world frame.
+
+Tangent convention (deterministic, documented because cone edges are placed relative to it):
+``t1 = normalise(e × n)`` where e is the world axis least aligned with n (lowest index on ties),
+and ``t2 = n × t1``. So (n, t1, t2) is right-handed and, for a normal in the world x–z plane,
+t1 lies in that plane.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from underact.exceptions import GeometryError
+from underact.typed import FloatArray
+
+__all__ = ["compute_contact_frames"]
+
+
+def compute_contact_frames(normals: FloatArray) -> FloatArray:
+    """Contact frames for unit normals.
+
+    Parameters
+    ----------
+    normals
+        (k, 3) float, unit, world frame, hand → object.
+
+    Returns
+    -------
+    frames
+        (k, 3, 3) float, world frame: ``frames[i, :, 0] = n_i``, ``[:, 1] = t1_i``,
+        ``[:, 2] = t2_i``.
+
+    Raises
+    ------
+    GeometryError
+        A normal is not finite or not of unit length (to 1e-6).
+    """
+    n = np.asarray(normals, dtype=float)
+    if n.ndim != 2 or n.shape[1] != 3:
+        raise GeometryError(f"normals must have shape (k, 3), got {n.shape}")
+    if not np.all(np.isfinite(n)) or np.any(np.abs(np.linalg.norm(n, axis=1) - 1.0) > 1e-6):
+        raise GeometryError("contact normals must be finite unit vectors")
+    axis = np.argmin(np.abs(n), axis=1)
+    e = np.zeros_like(n)
+    e[np.arange(len(n)), axis] = 1.0
+    t1 = np.cross(e, n)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    return np.stack((n, t1, t2), axis=2)
