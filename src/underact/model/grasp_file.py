@@ -9,18 +9,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+from underact.atomic import write_json_atomic
 from underact.exceptions import GraspFileError, InputError
 from underact.model.grasp import Contact, ContactType, Grasp, GraspObject
 from underact.model.pose import Pose
 
-__all__ = ["FORMAT", "VERSION", "GraspSet", "load_grasps", "save_grasps", "write_json_atomic"]
+__all__ = ["FORMAT", "VERSION", "GraspSet", "grasp_to_dict", "load_grasps", "save_grasps",
+           "sha256_file"]
 
 FORMAT = "underact.grasps"
 VERSION = 1
@@ -236,21 +236,3 @@ def save_grasps(path: str | Path, grasps: Sequence[Grasp], *, hand_path: str | N
         document["metadata"] = dict(metadata)
     document["grasps"] = [grasp_to_dict(g) for g in grasps]
     write_json_atomic(path, document)
-
-
-def write_json_atomic(path: str | Path, document: Any) -> None:
-    """Serialise to a temporary file in the same folder, fsync, then rename over ``path``."""
-    path = Path(path)
-    text = json.dumps(document, indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    replaced = False
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-        replaced = True
-    finally:
-        if not replaced:
-            Path(tmp).unlink(missing_ok=True)

@@ -1,0 +1,1 @@
+"""Command-line interface (``underact``): thin commands over the library."""

@@ -1,0 +1,197 @@
+"""The ``underact`` command.
+
+Exit codes: 0 the command ran; 1 an underact error (bad input, solver failure), printed without a
+traceback unless ``--debug``; 2 a usage error; 3 with ``--fail-on-unstable`` when some grasp is
+not ``stable``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+
+from underact.exceptions import UnderactError
+
+app = typer.Typer(
+    name="underact",
+    help="Will the grasps of a compliant, underactuated tendon hand hold? Quasistatic "
+         "analysis (stable | unbalanced | slip) after Ciocarlie & Allen.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+_state: dict[str, bool] = {"debug": False}
+EXIT_ERROR, EXIT_NOT_STABLE = 1, 3
+
+
+@app.callback()
+def _root(debug: Annotated[bool, typer.Option(
+        "--debug", help="Show tracebacks for underact errors.")] = False) -> None:
+    _state["debug"] = debug
+
+
+TendonForce = Annotated[list[str] | None, typer.Option(
+    "--tendon-force", "-t", metavar="NAME=N",
+    help="Known actuator force [N] (repeatable). Unnamed actuators pull 0 N.")]
+TotalOption = Annotated[float | None, typer.Option(
+    "--total-tension", metavar="N",
+    help="Free actuator forces that sum to N [N] (the paper's normalisation).")]
+BoundsOption = Annotated[list[str] | None, typer.Option(
+    "--tension-bounds", metavar="NAME=LO:HI",
+    help="Free actuator force within [LO, HI] N (repeatable; LO or HI may be empty).")]
+JsonOption = Annotated[bool, typer.Option(
+    "--json", help="Print one JSON document (docs/analysis-json.md) instead of tables.")]
+
+
+@app.command()
+def analyze(
+    hand_file: Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")],
+    grasps_file: Annotated[Path, typer.Argument(metavar="GRASPS.json",
+                                                help="Grasp file (docs/grasp-file.md).")],
+    tendon_force: TendonForce = None,
+    total_tension: TotalOption = None,
+    tension_bounds: BoundsOption = None,
+    backend: Annotated[str, typer.Option(help="QP backend: nnls | piqp | clarabel.")] = "nnls",
+    friction_edges: Annotated[int, typer.Option(min=3, help="Edges per friction cone.")] = 8,
+    as_json: JsonOption = False,
+    out: Annotated[Path | None, typer.Option(
+        help="Also write the JSON document to this file (atomically).")] = None,
+    details: Annotated[bool, typer.Option(help="Per-contact force tables.")] = False,
+    fail_on_unstable: Annotated[bool, typer.Option(
+        help="Exit with code 3 if any grasp is not stable.")] = False,
+) -> None:
+    """Analyse every grasp of GRASPS.json with HAND.xml and print verdicts and forces.
+
+    Example: underact analyze hand.xml grasps.json --tendon-force hand=20
+    """
+    def run() -> int:
+        from underact.cli.options import parse_actuation
+
+        actuation = parse_actuation(tendon_forces=tendon_force or [],
+                                    total_tension=total_tension,
+                                    tension_bounds=tension_bounds or [])
+        return _analyze_files(hand_file, grasps_file, actuation=actuation, backend=backend,
+                              friction_edges=friction_edges, as_json=as_json, out=out,
+                              details=details, fail_on_unstable=fail_on_unstable)
+
+    _guard(run)
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Folder for the example hand and grasp files.")] =
+    Path("runs/demo"),
+    as_json: JsonOption = False,
+) -> None:
+    """Write the built-in planar gripper and its grasps to OUT, then analyse them."""
+    def run() -> int:
+        from underact.model.demo import DEMO_TENSION_N, demo_grasps, demo_hand_xml
+        from underact.analysis.actuation import GivenTension
+        from underact.atomic import write_text_atomic
+        from underact.model.grasp_file import save_grasps
+
+        out.mkdir(parents=True, exist_ok=True)
+        hand_path, grasps_path = out / "planar_gripper.xml", out / "grasps.json"
+        write_text_atomic(hand_path, demo_hand_xml())
+        save_grasps(grasps_path, demo_grasps(), hand_path=hand_path.name,
+                    metadata={"source": "underact demo"})
+        if not as_json:
+            Console(stderr=True).print(
+                f"wrote {hand_path} and {grasps_path}; analysing with "
+                f"--tendon-force hand={DEMO_TENSION_N:g}")
+        return _analyze_files(hand_path, grasps_path,
+                              actuation=GivenTension({"hand": DEMO_TENSION_N}), backend="nnls",
+                              friction_edges=8, as_json=as_json, out=None, details=False,
+                              fail_on_unstable=False)
+
+    _guard(run)
+
+
+@app.command()
+def hand(
+    hand_file: Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")],
+) -> None:
+    """Show what underact reads from a hand: joints, springs, limits, tendons, actuators."""
+    def run() -> int:
+        from underact.cli.render import render_hand
+        from underact.model.hand import Hand
+
+        render_hand(Hand.from_file(hand_file), _console())
+        return 0
+
+    _guard(run)
+
+
+@app.command()
+def backends() -> None:
+    """List the QP backends and whether they are installed."""
+    from underact.solvers import BACKENDS, available_backends
+
+    found = set(available_backends())
+    console = Console()
+    for name in BACKENDS:
+        console.print(f"{name:10s} {'installed' if name in found else 'missing'}")
+
+
+def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backend: str,
+                   friction_edges: int, as_json: bool, out: Path | None, details: bool,
+                   fail_on_unstable: bool) -> int:
+    from underact.analysis.equilibrium import analyze_grasps
+    from underact.analysis.result import Verdict
+    from underact.cli.render import progress_bar, render_results
+    from underact.atomic import write_json_atomic
+    from underact.model.grasp_file import load_grasps
+    from underact.model.hand import Hand
+
+    grasp_set = load_grasps(grasps_file)
+    hand_model = Hand.from_file(hand_file)
+    with progress_bar(len(grasp_set), "analysing grasps") as advance:
+        results = analyze_grasps(hand_model, grasp_set.grasps, actuation=actuation,
+                                 backend=backend, friction_edges=friction_edges,
+                                 progress=lambda _: advance())
+    document = [r.to_dict() for r in results]
+    if out is not None:
+        write_json_atomic(out, document)
+    if as_json:
+        sys.stdout.write(json.dumps(document, indent=2) + "\n")
+    else:
+        render_results(results, _console(), details=details)
+    failed = [r.grasp_id for r in results if r.verdict is Verdict.INDETERMINATE]
+    if failed:
+        Console(stderr=True).print(f"[red]error:[/] the solver gave no answer for {failed}")
+        return EXIT_ERROR
+    if fail_on_unstable and any(r.verdict is not Verdict.STABLE for r in results):
+        return EXIT_NOT_STABLE
+    return 0
+
+
+def _guard(run: Any) -> None:
+    """Run a command body; an UnderactError becomes exit code 1 with a one-line message."""
+    try:
+        code = run()
+    except UnderactError as err:
+        if _state["debug"]:
+            raise
+        _print_error(err)
+        raise typer.Exit(EXIT_ERROR) from None
+    if code:
+        raise typer.Exit(code)
+
+
+def _console() -> Console:
+    """Stdout console; 120 columns when not writing to a terminal (logs, pipes)."""
+    return Console() if sys.stdout.isatty() else Console(width=120)
+
+
+def _print_error(err: Exception) -> None:
+    sys.stderr.write(f"error: {type(err).__name__}: {err}\n")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
