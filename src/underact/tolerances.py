@@ -27,9 +27,10 @@ class Tolerances:
     feasibility_rel
         Joint equilibrium holds when each row residual [N·m or N] is at most
         ``feasibility_rel × actuation_scale × ℓ_j`` with ℓ_j = ρ for hinges, 1 m for slides.
-    certificate_rel
-        A Farkas infeasibility certificate y is accepted when ``max(Aᵀy) ≤ certificate_rel ×
-        |A|·|y|`` (row-scaled system) and ``bᵀy > feasibility_rel × |y| × scale``.
+    certificate_force_ratio
+        ``slip`` is certified only by a Farkas vector proving that no legal contact forces with
+        total amplitude ``Σβ`` (plus reactions) below ``certificate_force_ratio × F`` [N] can meet
+        joint equilibrium (see :mod:`underact.solvers.base`); F is the actuation scale.
     limit_contact
         A joint within this distance of a limit [rad for hinges, m for slides] rests on it and
         receives a one-sided reaction.
@@ -39,12 +40,13 @@ class Tolerances:
 
     stable_wrench_rel: float = 1e-6
     feasibility_rel: float = 1e-7
-    certificate_rel: float = 1e-9
+    certificate_force_ratio: float = 1e6
     limit_contact: float = 1e-6
     penalty_weight: float = 1e6
 
     def __post_init__(self) -> None:
-        for name in ("stable_wrench_rel", "feasibility_rel", "certificate_rel", "penalty_weight"):
+        for name in ("stable_wrench_rel", "feasibility_rel", "certificate_force_ratio",
+                     "penalty_weight"):
             value = getattr(self, name)
             if not (value > 0.0 and value < float("inf")):
                 raise ProblemDefinitionError(f"Tolerances.{name} must be finite and > 0, got {value}")

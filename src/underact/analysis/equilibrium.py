@@ -16,6 +16,7 @@ from underact.exceptions import SolverError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.solvers import QPBackend, make_backend
+from underact.solvers.presolve import solve_with_presolve
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 
 __all__ = ["analyze_grasp", "analyze_grasps", "solve_equilibrium_problem"]
@@ -51,8 +52,8 @@ def solve_equilibrium_problem(
     solver = make_backend(backend, tolerances=problem.tolerances) if isinstance(
         backend, str) else backend
     try:
-        solution = solver.solve(problem.qp)
-    except (ArithmeticError, ValueError, RuntimeError) as err:
+        solution = solve_with_presolve(solver, problem.qp)
+    except Exception as err:  # any crash inside a backend is a SolverError, chained
         raise SolverError(f"grasp {problem.grasp_id!r}: backend {solver.name!r} crashed: "
                           f"{err}") from err
     result = build_result(problem, solution)

@@ -241,6 +241,7 @@ def assemble_equilibrium_problem(
         equality_matrix=np.vstack((joint_rows * joint_scale[:, None], extra_rows / scale)),
         equality_rhs=np.concatenate((joint_rhs * joint_scale, blocks.extra_rhs / scale)),
         feasibility_tol=tolerances.feasibility_rel,
+        certificate_bound=tolerances.certificate_force_ratio * scale,
     )
     return EquilibriumProblem(
         grasp_id=grasp_id, qp=qp, mode=blocks.mode, actuation_scale=scale,

@@ -13,14 +13,22 @@ Verdict rules (DESIGN.md):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
 from underact.analysis.problem import EquilibriumProblem
-from underact.solvers.base import QPSolution, SolverReport, SolverStatus
+from underact.solvers.base import (
+    QPSolution,
+    SolverReport,
+    SolverStatus,
+    certified_bound,
+    check_farkas_certificate,
+    equality_violation,
+    farkas_margin,
+)
 from underact.typed import FloatArray
 
 __all__ = ["EquilibriumResiduals", "EquilibriumResult", "Verdict", "build_result"]
@@ -54,7 +62,8 @@ class EquilibriumResiduals:
     complementarity
         |xᵀ(MᵀMx + Aᵀν)|, dimensionless.
     certificate
-        max(Aᵀy) / (|A|·|y|) for a slip certificate y.
+        ``certificate_bound / certified bound`` for a slip certificate: ≤ 1 when the Farkas
+        proof excludes every legal solution up to the required amplitude (0 if exact).
     """
 
     joint_equilibrium: float
@@ -106,6 +115,9 @@ class EquilibriumResult:
     infeasibility_margin
         For ``slip``: certified lower bound, relative to F, on how far joint equilibrium is from
         being met by any legal forces (rows scaled by ℓ_j F); 0 otherwise.
+    certified_force_bound
+        For ``slip`` [N]: no legal contact forces with total amplitude below this meet joint
+        equilibrium (inf: none at all); 0 otherwise.
     x
         (n,) float: raw variable vector (see :class:`~underact.analysis.problem.VariableLayout`).
     multipliers
@@ -136,6 +148,7 @@ class EquilibriumResult:
     actuation_scale: float
     objective: float
     infeasibility_margin: float
+    certified_force_bound: float
     x: FloatArray
     multipliers: FloatArray
     certificate: FloatArray
@@ -166,6 +179,7 @@ class EquilibriumResult:
             "actuation_scale": self.actuation_scale,
             "objective": _json(self.objective),
             "infeasibility_margin": self.infeasibility_margin,
+            "certified_force_bound": _json(self.certified_force_bound),
             "tendon_tensions": dict(zip(self.tendon_names, _json(self.tendon_tensions),
                                         strict=True)),
             "actuator_forces": dict(zip(self.actuator_names, _json(self.actuator_forces),
@@ -195,17 +209,47 @@ def _json(value: Any) -> Any:
 
 
 def build_result(problem: EquilibriumProblem, solution: QPSolution) -> EquilibriumResult:
-    """Interpret a backend's solution physically; the only place verdicts are decided."""
+    """Interpret a backend's solution physically; the only place verdicts are decided.
+
+    A backend's claim is re-verified here, whatever the backend: ``optimal`` needs ``x ≥ 0``
+    and joint equilibrium within tolerance, ``infeasible`` a Farkas vector that
+    :func:`~underact.solvers.base.check_farkas_certificate` accepts. A claim that fails its
+    check becomes ``indeterminate`` with the reason in the solver report's message.
+    """
+    solution = _verified(problem, solution)
     status = solution.report.status
     if status is SolverStatus.OPTIMAL:
         return _feasible_result(problem, solution)
     verdict = Verdict.SLIP if status is SolverStatus.INFEASIBLE else Verdict.INDETERMINATE
-    margin = 0.0
+    margin = bound = 0.0
     if verdict is Verdict.SLIP:
-        y = solution.certificate
-        margin = float(problem.qp.equality_rhs @ y) / float(np.linalg.norm(y))
+        margin = farkas_margin(problem.qp, solution.certificate)
+        bound = certified_bound(problem.qp, solution.certificate)
     return _assemble(problem, solution, verdict, np.full(problem.qp.num_variables, np.nan),
-                     margin)
+                     margin, bound)
+
+
+def _verified(problem: EquilibriumProblem, solution: QPSolution) -> QPSolution:
+    """Downgrade a claim that does not survive an independent check to NUMERICAL_ERROR."""
+    qp, report = problem.qp, solution.report
+    reason = ""
+    if report.status is SolverStatus.OPTIMAL:
+        x = solution.x
+        if x.shape != (qp.num_variables,) or not np.all(np.isfinite(x)):
+            reason = "optimal claim without a finite solution vector"
+        elif float(x.min(initial=0.0)) < -qp.feasibility_tol:
+            reason = "optimal claim with negative amplitudes"
+        elif equality_violation(qp, x) > qp.feasibility_tol:
+            reason = "optimal claim that violates joint equilibrium"
+    elif report.status is SolverStatus.INFEASIBLE:
+        if not check_farkas_certificate(qp, solution.certificate):
+            reason = "infeasible claim without a verified Farkas certificate"
+    if not reason:
+        return solution
+    rejected = replace(report, status=SolverStatus.NUMERICAL_ERROR,
+                       message=f"{reason} (backend said {report.status.value}). {report.message}"
+                       .strip())
+    return QPSolution.failed(qp, rejected)
 
 
 def _feasible_result(problem: EquilibriumProblem, solution: QPSolution) -> EquilibriumResult:
@@ -213,11 +257,11 @@ def _feasible_result(problem: EquilibriumProblem, solution: QPSolution) -> Equil
     norm = float(np.linalg.norm(scaled_wrench)) * problem.actuation_scale
     threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
     verdict = Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED
-    return _assemble(problem, solution, verdict, solution.x, 0.0)
+    return _assemble(problem, solution, verdict, solution.x, 0.0, 0.0)
 
 
 def _assemble(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
-              x: FloatArray, margin: float) -> EquilibriumResult:
+              x: FloatArray, margin: float, bound: float) -> EquilibriumResult:
     layout = problem.layout
     beta = x[layout.beta]
     k = problem.contact_points.shape[0]
@@ -247,7 +291,7 @@ def _assemble(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdic
         joint_names=problem.joint_names, limit_torques=limits,
         residual_force=residual_force, residual_torque=residual_torque,
         residual_norm=wrench_norm, actuation_scale=problem.actuation_scale,
-        objective=wrench_norm**2, infeasibility_margin=margin, x=x,
+        objective=wrench_norm**2, infeasibility_margin=margin, certified_force_bound=bound, x=x,
         multipliers=solution.multipliers, certificate=solution.certificate, problem=problem)
 
 
@@ -255,12 +299,11 @@ def _compute_residuals(result: EquilibriumResult) -> EquilibriumResiduals:
     qp = result.problem.qp
     inf = math.inf
     if result.verdict is Verdict.SLIP:
-        y = result.certificate
-        worst = float(np.max(qp.equality_matrix.T @ y))
-        scale = float(np.linalg.norm(qp.equality_matrix, 2) * np.linalg.norm(y))
+        proven = certified_bound(qp, result.certificate)
         return EquilibriumResiduals(joint_equilibrium=inf, nonnegativity=inf, objective=inf,
                                     stationarity=inf, complementarity=inf,
-                                    certificate=max(worst, 0.0) / scale)
+                                    certificate=qp.certificate_bound / proven if proven > 0
+                                    else inf)
     if not result.is_feasible:
         return EquilibriumResiduals(joint_equilibrium=inf, nonnegativity=inf, objective=inf,
                                     stationarity=inf, complementarity=inf, certificate=inf)

@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from underact.exceptions import UnderactError
+from underact.exceptions import InputError, UnderactError
 
 app = typer.Typer(
     name="underact",
@@ -95,7 +95,7 @@ def demo(
         from underact.atomic import write_text_atomic
         from underact.model.grasp_file import save_grasps
 
-        out.mkdir(parents=True, exist_ok=True)
+        _make_folder(out)
         hand_path, grasps_path = out / "planar_gripper.xml", out / "grasps.json"
         write_text_atomic(hand_path, demo_hand_xml())
         save_grasps(grasps_path, demo_grasps(), hand_path=hand_path.name,
@@ -181,6 +181,13 @@ def _guard(run: Any) -> None:
         raise typer.Exit(EXIT_ERROR) from None
     if code:
         raise typer.Exit(code)
+
+
+def _make_folder(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"{folder}: cannot create the output folder: {err.strerror}") from err
 
 
 def _console() -> Console:

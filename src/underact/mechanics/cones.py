@@ -65,9 +65,12 @@ def build_contact_generators(
     generators[:, :num_edges, :3] = edge_force
     generators[:, num_edges:, :3] = n[:, None, :]
     generators[:, num_edges:, 3:] = torsion_moment
+    if np.all(mu > 0.0) and not np.any(torsional):  # the common case: no masking needed
+        return (generators[:, :num_edges].reshape(k * num_edges, 6),
+                np.repeat(np.arange(k, dtype=np.intp), num_edges))
     keep = _generator_mask(mu, torsional, num_edges)
-    contact_index = np.broadcast_to(np.arange(k)[:, None], keep.shape)[keep]
-    return generators[keep], contact_index.astype(np.intp)
+    contact_index = np.repeat(np.arange(k, dtype=np.intp), num_edges + 2).reshape(keep.shape)
+    return generators[keep], contact_index[keep]
 
 
 def _generator_mask(mu: FloatArray, torsional: FloatArray, num_edges: int) -> BoolArray:

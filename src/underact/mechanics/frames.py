@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from underact.exceptions import GeometryError
+from underact.mechanics.vec import cross
 from underact.typed import FloatArray
 
 __all__ = ["compute_contact_frames"]
@@ -38,12 +39,11 @@ def compute_contact_frames(normals: FloatArray) -> FloatArray:
     n = np.asarray(normals, dtype=float)
     if n.ndim != 2 or n.shape[1] != 3:
         raise GeometryError(f"normals must have shape (k, 3), got {n.shape}")
-    if not np.all(np.isfinite(n)) or np.any(np.abs(np.linalg.norm(n, axis=1) - 1.0) > 1e-6):
+    length = np.sqrt(np.einsum("ki,ki->k", n, n))
+    if not np.all(np.abs(length - 1.0) <= 1e-6):  # also false for NaN
         raise GeometryError("contact normals must be finite unit vectors")
-    axis = np.argmin(np.abs(n), axis=1)
     e = np.zeros_like(n)
-    e[np.arange(len(n)), axis] = 1.0
-    t1 = np.cross(e, n)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(n, t1)
-    return np.stack((n, t1, t2), axis=2)
+    e[np.arange(len(n)), np.argmin(np.abs(n), axis=1)] = 1.0
+    t1 = cross(e, n)
+    t1 /= np.sqrt(np.einsum("ki,ki->k", t1, t1))[:, None]
+    return np.stack((n, t1, cross(n, t1)), axis=2)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from underact.mechanics.vec import cross
 from underact.typed import FloatArray, IntArray
 
 __all__ = ["build_grasp_map", "build_hand_map"]
@@ -38,7 +39,7 @@ def build_grasp_map(generators: FloatArray, generator_points: FloatArray,
         (6, g) float: rows 0–2 force [N], rows 3–5 torque about o divided by ρ [N].
     """
     force = generators[:, :3]
-    torque = np.cross(generator_points - object_center, force) + generators[:, 3:]
+    torque = cross(generator_points - object_center, force) + generators[:, 3:]
     return np.vstack((force.T, torque.T / rho))
 
 

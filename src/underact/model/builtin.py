@@ -15,7 +15,9 @@ Tendon models
     site at ``(−s, 0, −h_j)`` before the joint (in the proximal link) and ``(s, 0, −h_j)`` after it
     (in the distal link), ``s = site_spacing``, ``h_j = moment_arms[j]``. The segment crossing joint j
     has moment arm ``s·sin(q_j/2) + h_j·cos(q_j/2)`` (the routing-point model of the paper's Fig 1),
-    equal to the pulley model's ``r_j = h_j`` at ``q_j = 0``.
+    equal to the pulley model's ``r_j = h_j`` at ``q_j = 0``. The route is valid while the two
+    sites have not crossed, ``q_j < 2·atan(s/h_j)`` (the tendon length ``2(s cos(q/2) − h sin(q/2))``
+    stays positive).
 
 Coactuation: with ``coactuation`` given, one actuator named ``"hand"`` pulls all finger tendons with
 those ratios (a pulley tree), declared as ``<custom><text name="underact:coactuation:hand">``.
@@ -75,7 +77,7 @@ class FingerSpec:
     position: Sequence[float] = (0.0, 0.0, 0.0)
     xyaxes: Sequence[float] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     link_radius: float = 0.006
-    site_spacing: float = 0.008
+    site_spacing: float = 0.015
     _n: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:

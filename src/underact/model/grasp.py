@@ -23,6 +23,9 @@ NORMAL_UNIT_TOL = 1e-3
 """A contact normal is accepted when ``| |n| − 1 | ≤ NORMAL_UNIT_TOL``, then renormalised."""
 
 
+_RENORMALISE_ABOVE = 1e-12
+
+
 class ContactType(StrEnum):
     """Contact model.
 
@@ -77,7 +80,8 @@ class Contact:
             raise GeometryError(
                 f"contact on {self.body!r}: normal must be a unit vector, got norm {norm:.6g}"
             )
-        normal /= norm
+        if abs(norm - 1.0) > _RENORMALISE_ABOVE:
+            normal /= norm  # leave exact-enough unit vectors bit-for-bit (stable round trips)
         normal.setflags(write=False)
         object.__setattr__(self, "point", point)
         object.__setattr__(self, "normal", normal)

@@ -7,6 +7,7 @@ error names the file, the grasp (index and id) and the field, e.g.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
@@ -15,7 +16,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from underact.atomic import write_json_atomic
-from underact.exceptions import GraspFileError, InputError
+from underact.exceptions import GraspFileError, InputError, format_choices
 from underact.model.grasp import Contact, ContactType, Grasp, GraspObject
 from underact.model.pose import Pose
 
@@ -89,6 +90,28 @@ def _get(obj: Mapping[str, Any], key: str, where: _Where, kind: type | tuple[typ
     return value
 
 
+_FIELDS = {
+    "document": {"format", "version", "hand", "contact_defaults", "grasps", "metadata"},
+    "hand": {"path", "sha256"},
+    "contact_defaults": {"body", "point", "normal", "mu", "type", "torsional_mu"},
+    "grasp": {"id", "base_pose", "joints", "object", "contacts"},
+    "object": {"name", "center_of_mass", "rho"},
+    "base_pose": {"position", "quaternion"},
+    "contact": {"body", "point", "normal", "mu", "type", "torsional_mu"},
+}
+
+
+def _check_fields(obj: Mapping[str, Any], kind: str, where: _Where) -> None:
+    """Reject unknown fields (a misspelt optional field would otherwise be silently ignored)."""
+    unknown = sorted(set(obj) - _FIELDS[kind])
+    if unknown:
+        hints = [difflib.get_close_matches(name, _FIELDS[kind], n=1) for name in unknown]
+        suggestion = "".join(f"; did you mean {h[0]!r} for {u!r}?" for u, h in
+                             zip(unknown, hints, strict=True) if h)
+        raise where.error(f"unknown {kind} fields {unknown}; valid fields: "
+                          f"{format_choices(_FIELDS[kind])}{suggestion}")
+
+
 def _guarded(where: _Where, build: Callable[[], _T]) -> _T:
     """Re-raise model validation errors with the field path."""
     try:
@@ -107,6 +130,7 @@ def _numbers(value: Any, n: int, where: _Where) -> list[float]:
 def _parse_contact(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Contact:
     if not isinstance(raw, dict):
         raise where.error("must be an object")
+    _check_fields(raw, "contact", where)
     merged = {**defaults, **raw}
     body = _get(merged, "body", where, str)
     point = _numbers(_get(merged, "point", where, list), 3, where.at("point"))
@@ -125,12 +149,14 @@ def _parse_grasp(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Grasp:
         raise where.error("must be an object")
     grasp_id = _get(raw, "id", where, str)
     where = _Where(where.source, f"{where.prefix} (id {grasp_id!r})")
+    _check_fields(raw, "grasp", where)
     joints = _get(raw, "joints", where, dict)
     for name, value in joints.items():
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise where.at("joints").at(name).error(f"must be a number, got {value!r}")
     obj = _get(raw, "object", where, dict)
     obj_where = where.at("object")
+    _check_fields(obj, "object", obj_where)
     center = _numbers(_get(obj, "center_of_mass", obj_where, list), 3,
                       obj_where.at("center_of_mass"))
     rho = float(_get(obj, "rho", obj_where, (int, float)))
@@ -139,6 +165,7 @@ def _parse_grasp(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Grasp:
                                                            rho=rho))
     pose_raw = _get(raw, "base_pose", where, dict, {})
     pose_where = where.at("base_pose")
+    _check_fields(pose_raw, "base_pose", pose_where)
     position = _numbers(_get(pose_raw, "position", pose_where, list, [0.0, 0.0, 0.0]), 3,
                         pose_where.at("position"))
     quaternion = _numbers(_get(pose_raw, "quaternion", pose_where, list, [1.0, 0.0, 0.0, 0.0]),
@@ -176,15 +203,19 @@ def load_grasps(path: str | Path) -> GraspSet:
         raise where.error("top level must be a JSON object")
     if document.get("format") != FORMAT:
         raise where.at("format").error(f"must be {FORMAT!r}, got {document.get('format')!r}")
-    if document.get("version") != VERSION:
+    version = document.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
         raise where.at("version").error(f"this underact reads version {VERSION}, got "
                                         f"{document.get('version')!r}")
+    _check_fields(document, "document", where)
     defaults = _get(document, "contact_defaults", where, dict, {})
+    _check_fields(defaults, "contact_defaults", where.at("contact_defaults"))
     grasps_raw = _get(document, "grasps", where, list)
     grasps = tuple(_parse_grasp(g, where.at(f"grasps[{i}]"), defaults)
                    for i, g in enumerate(grasps_raw))
     _check_unique_ids(grasps, where)
     hand = _get(document, "hand", where, dict, {})
+    _check_fields(hand, "hand", where.at("hand"))
     hand_path = _get(hand, "path", where.at("hand"), str, None)
     return GraspSet(
         grasps=grasps,

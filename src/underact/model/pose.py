@@ -44,7 +44,8 @@ class Pose:
         norm = float(np.linalg.norm(quaternion))
         if abs(norm - 1.0) > 1e-6:
             raise GeometryError(f"pose quaternion must have unit norm, got norm {norm:.6g}")
-        quaternion = quaternion / norm
+        if abs(norm - 1.0) > 1e-12:  # leave exact-enough unit quaternions bit-for-bit
+            quaternion = quaternion / norm
         quaternion.setflags(write=False)
         object.__setattr__(self, "position", position)
         object.__setattr__(self, "quaternion", quaternion)

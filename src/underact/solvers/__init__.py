@@ -78,11 +78,9 @@ def make_backend(name: str, *, tolerances: Tolerances = DEFAULT_TOLERANCES) -> Q
         ) from err
     module = importlib.import_module(module_name)
     if name == "nnls":
-        backend: QPBackend = module.NNLSBackend(
-            penalty_weight=tolerances.penalty_weight, certificate_rel=tolerances.certificate_rel
-        )
+        backend: QPBackend = module.NNLSBackend(penalty_weight=tolerances.penalty_weight)
     elif name == "piqp":
-        backend = module.PIQPBackend(certificate_rel=tolerances.certificate_rel)
+        backend = module.PIQPBackend()
     else:
-        backend = module.ClarabelBackend(certificate_rel=tolerances.certificate_rel)
+        backend = module.ClarabelBackend()
     return backend

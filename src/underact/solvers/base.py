@@ -7,8 +7,10 @@ Every backend solves the same problem
     \min_x \tfrac12 \|M x\|^2 \quad \text{s.t.} \quad A x = b, \quad x \ge 0,
 
 and returns one of four statuses. ``INFEASIBLE`` is only ever returned together with a Farkas
-certificate y that :func:`check_farkas_certificate` accepted: ``Aᵀy ≤ 0`` (to tolerance) and
-``bᵀy > 0``, which proves that no ``x ≥ 0`` satisfies ``A x = b``. A backend that merely stopped
+certificate y that :func:`check_farkas_certificate` accepted. With y normalised to ``bᵀy = 1``
+and ``v = max(Aᵀy, 0)``, every ``x ≥ 0`` with ``A x = b`` satisfies ``1 = xᵀAᵀy ≤ v·Σx``, so
+no solution has ``Σx < 1/v``: the certificate is accepted when ``1/v`` exceeds the problem's
+``certificate_bound`` (exactly infeasible when v = 0). A backend that merely stopped
 reports ``ITERATION_LIMIT`` or ``NUMERICAL_ERROR``, which the analysis turns into an error, never
 into a physical verdict.
 
@@ -106,12 +108,15 @@ class NonnegativeQP:
         (q,) float, b, scaled like A.
     feasibility_tol
         Largest accepted ``max|A x − b|`` (same scaled units as b).
+    certificate_bound
+        An infeasibility certificate must exclude every solution with ``Σx`` up to this.
     """
 
     objective_matrix: FloatArray
     equality_matrix: FloatArray
     equality_rhs: FloatArray
     feasibility_tol: float
+    certificate_bound: float = np.inf
 
     def __post_init__(self) -> None:
         p_n = self.objective_matrix.shape
@@ -174,30 +179,34 @@ class QPBackend(Protocol):
 
 
 def farkas_margin(problem: NonnegativeQP, y: FloatArray) -> float:
-    """Certified lower bound on ``min_{x≥0} |A x − b|₂`` given a candidate y (scaled units).
-
-    If ``Aᵀy ≤ 0`` then for every ``x ≥ 0``: ``|Ax − b|·|y| ≥ yᵀ(b − Ax) ≥ bᵀy``.
-    """
+    """``bᵀy/|y|``: lower bound on ``min_{x≥0} |A x − b|₂`` when ``Aᵀy ≤ 0`` (scaled units)."""
     norm_y = float(np.linalg.norm(y))
     if not np.isfinite(norm_y) or norm_y == 0.0:
         return 0.0
     return float(problem.equality_rhs @ y) / norm_y
 
 
-def check_farkas_certificate(problem: NonnegativeQP, y: FloatArray, *, rel_tol: float) -> bool:
-    """Accept y as a proof that ``A x = b, x ≥ 0`` has no solution.
+def certified_bound(problem: NonnegativeQP, y: FloatArray) -> float:
+    """``1/max(Aᵀŷ, 0)`` with ``ŷ = y/bᵀy``: no ``x ≥ 0`` with ``Ax = b`` has a smaller ``Σx``.
 
-    Conditions: ``max(Aᵀy) ≤ rel_tol·|A|₂·|y|`` and the margin ``bᵀy/|y|`` exceeds the problem's
-    feasibility tolerance (so the proof is about more than rounding noise).
+    0 when y proves nothing (``bᵀy ≤ 0`` or not finite); inf for an exact certificate.
     """
     if y.shape != problem.equality_rhs.shape or not np.all(np.isfinite(y)):
-        return False
-    norm_y = float(np.linalg.norm(y))
-    if norm_y == 0.0:
-        return False
-    norm_a = float(np.linalg.norm(problem.equality_matrix, 2))
-    worst = float(np.max(problem.equality_matrix.T @ y, initial=-np.inf))
-    if worst > rel_tol * norm_a * norm_y:
+        return 0.0
+    gap = float(problem.equality_rhs @ y)
+    if not gap > 0.0:
+        return 0.0
+    violation = float(np.max(problem.equality_matrix.T @ y, initial=0.0)) / gap
+    return np.inf if violation <= 0.0 else 1.0 / violation
+
+
+def check_farkas_certificate(problem: NonnegativeQP, y: FloatArray) -> bool:
+    """Accept y as a proof that ``A x = b, x ≥ 0`` has no solution (see the module docstring).
+
+    Conditions: :func:`certified_bound` exceeds ``problem.certificate_bound`` and the margin
+    ``bᵀy/|y|`` exceeds the feasibility tolerance (the proof is about more than rounding).
+    """
+    if certified_bound(problem, y) < problem.certificate_bound:
         return False
     return farkas_margin(problem, y) > problem.feasibility_tol
 

@@ -21,6 +21,7 @@ from underact.solvers.base import (
     equality_violation,
     normalise_certificate,
 )
+from underact.typed import FloatArray
 
 __all__ = ["ClarabelBackend"]
 
@@ -32,8 +33,7 @@ class ClarabelBackend:
 
     name = "clarabel"
 
-    def __init__(self, *, certificate_rel: float, max_iter: int = 200) -> None:
-        self.certificate_rel = certificate_rel
+    def __init__(self, *, max_iter: int = 200) -> None:
         self.max_iter = max_iter
 
     def solve(self, problem: NonnegativeQP) -> QPSolution:
@@ -74,16 +74,30 @@ class ClarabelBackend:
                                   message="solved status but equality residual above tolerance",
                                   **common)  # type: ignore[arg-type]
         if raw in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
-            y = -z[:q]
-            if check_farkas_certificate(problem, y, rel_tol=self.certificate_rel):
-                return build_solution(problem, status=SolverStatus.INFEASIBLE,
-                                      certificate=normalise_certificate(problem, y),
-                                      **common)  # type: ignore[arg-type]
-            return build_solution(problem, status=SolverStatus.NUMERICAL_ERROR,
-                                  message="claimed primal infeasible, Farkas vector not verified",
-                                  **common)  # type: ignore[arg-type]
+            return self._infeasible(problem, -z[:q], common)
         status = (SolverStatus.ITERATION_LIMIT if raw in _ITERATION_LIMIT
                   else SolverStatus.NUMERICAL_ERROR)
         return build_solution(problem, status=status, **common)  # type: ignore[arg-type]
+
+    @staticmethod
+    def _infeasible(problem: NonnegativeQP, y: FloatArray,
+                    common: dict[str, object]) -> QPSolution:
+        """Accept Clarabel's claim only with a verified Farkas vector: its own, else one from an
+        exact phase-1 NNLS (interior-point certificates are only approximately dual-feasible).
+        """
+        if check_farkas_certificate(problem, y):
+            return build_solution(problem, status=SolverStatus.INFEASIBLE,
+                                  certificate=normalise_certificate(problem, y),
+                                  **common)  # type: ignore[arg-type]
+        from underact.solvers.nnls_backend import phase1_certificate
+
+        polished = phase1_certificate(problem)
+        if polished is not None:
+            return build_solution(problem, status=SolverStatus.INFEASIBLE, certificate=polished,
+                                  message="Clarabel's certificate polished by phase-1 NNLS",
+                                  **common)  # type: ignore[arg-type]
+        return build_solution(problem, status=SolverStatus.NUMERICAL_ERROR,
+                              message="claimed primal infeasible, no Farkas vector verified",
+                              **common)  # type: ignore[arg-type]
 
 

@@ -40,13 +40,13 @@ def _nnls(matrix: FloatArray, rhs: FloatArray) -> tuple[FloatArray | None, int]:
     return np.asarray(x, dtype=float), -1
 
 
-def phase1_certificate(problem: NonnegativeQP, *, rel_tol: float) -> FloatArray | None:
+def phase1_certificate(problem: NonnegativeQP) -> FloatArray | None:
     """Farkas vector from ``min_{x≥0} |Ax − b|``, normalised to ``bᵀy = 1``; None if not proven."""
     x1, _ = _nnls(problem.equality_matrix, problem.equality_rhs)
     if x1 is None:
         return None
     y = problem.equality_rhs - problem.equality_matrix @ x1
-    if not check_farkas_certificate(problem, y, rel_tol=rel_tol):
+    if not check_farkas_certificate(problem, y):
         return None
     return normalise_certificate(problem, y)
 
@@ -56,9 +56,8 @@ class NNLSBackend:
 
     name = "nnls"
 
-    def __init__(self, *, penalty_weight: float, certificate_rel: float) -> None:
+    def __init__(self, *, penalty_weight: float) -> None:
         self.penalty_weight = penalty_weight
-        self.certificate_rel = certificate_rel
 
     def solve(self, problem: NonnegativeQP) -> QPSolution:
         """Solve; see the module docstring for the decision sequence."""
@@ -73,7 +72,7 @@ class NNLSBackend:
             return build_solution(problem, backend=self.name, status=SolverStatus.OPTIMAL,
                                   raw_status="weighted nnls", iterations=-1, started_at=start,
                                   x=x, multipliers=multipliers)
-        certificate = phase1_certificate(problem, rel_tol=self.certificate_rel)
+        certificate = phase1_certificate(problem)
         if certificate is not None:
             return build_solution(problem, backend=self.name, status=SolverStatus.INFEASIBLE,
                                   raw_status="phase-1 farkas", iterations=-1, started_at=start,
@@ -84,7 +83,7 @@ class NNLSBackend:
         """Neither met nor certified: ask the exact interior-point solver."""
         from underact.solvers.piqp_backend import PIQPBackend
 
-        exact = PIQPBackend(certificate_rel=self.certificate_rel).solve(problem)
+        exact = PIQPBackend().solve(problem)
         report = SolverReport(
             backend=self.name,
             status=exact.report.status,

@@ -2,7 +2,8 @@
 
 Solves ``min ½xᵀ(MᵀM)x s.t. Ax = b, x ≥ 0`` directly. A ``primal infeasible`` claim is accepted
 only with a verified Farkas vector: PIQP's equality dual is tried first (both signs), then the
-phase-1 NNLS certificate; if neither verifies the status is ``NUMERICAL_ERROR``.
+phase-1 NNLS certificate; if neither verifies the status is ``NUMERICAL_ERROR``. When PIQP stops
+without an answer, a verified phase-1 certificate may still establish infeasibility.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import numpy as np
 from underact.solvers.base import (
     NonnegativeQP,
     QPSolution,
-    SolverReport,
     SolverStatus,
     build_solution,
     check_farkas_certificate,
@@ -31,8 +31,7 @@ class PIQPBackend:
 
     name = "piqp"
 
-    def __init__(self, *, certificate_rel: float, max_iter: int = 250) -> None:
-        self.certificate_rel = certificate_rel
+    def __init__(self, *, max_iter: int = 100) -> None:
         self.max_iter = max_iter
 
     def solve(self, problem: NonnegativeQP) -> QPSolution:
@@ -70,6 +69,15 @@ class PIQPBackend:
                                   certificate=y)
             return self._done(problem, SolverStatus.NUMERICAL_ERROR, raw_name, iterations, start,
                               message="claimed primal infeasible, no Farkas vector verified")
+        # PIQP can stall on infeasible problems without detecting them (seen on frictionless
+        # fingers): a verified phase-1 certificate still settles the question.
+        from underact.solvers.nnls_backend import phase1_certificate
+
+        certificate = phase1_certificate(problem)
+        if certificate is not None:
+            return self._done(problem, SolverStatus.INFEASIBLE, raw_name, iterations, start,
+                              certificate=certificate,
+                              message="PIQP stopped; infeasibility certified by phase-1 NNLS")
         status = (SolverStatus.ITERATION_LIMIT if raw == piqp.PIQP_MAX_ITER_REACHED
                   else SolverStatus.NUMERICAL_ERROR)
         return self._done(problem, status, raw_name, iterations, start)
@@ -81,8 +89,8 @@ class PIQPBackend:
 
     def _certificate(self, problem: NonnegativeQP, dual: FloatArray) -> FloatArray | None:
         for candidate in (-dual, dual):
-            if check_farkas_certificate(problem, candidate, rel_tol=self.certificate_rel):
+            if check_farkas_certificate(problem, candidate):
                 return normalise_certificate(problem, candidate)
         from underact.solvers.nnls_backend import phase1_certificate
 
-        return phase1_certificate(problem, rel_tol=self.certificate_rel)
+        return phase1_certificate(problem)

@@ -1,0 +1,56 @@
+"""Presolve shared by every backend: empty equality rows.
+
+A joint with no contact distal to it and not resting on a limit has an all-zero equality row.
+With a nonzero right-hand side (tendon or spring torque) no forces can balance it — the joint
+keeps moving — and ``y = sign(b_i) e_i`` is an exact Farkas certificate (``Aᵀy = 0``,
+``bᵀy = |b_i|``). With a zero right-hand side the row is redundant and is dropped, because
+interior-point solvers stall on rank-deficient equalities.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from underact.solvers.base import (
+    NonnegativeQP,
+    QPBackend,
+    QPSolution,
+    SolverStatus,
+    build_solution,
+    normalise_certificate,
+)
+
+__all__ = ["solve_with_presolve"]
+
+
+def solve_with_presolve(backend: QPBackend, problem: NonnegativeQP) -> QPSolution:
+    """Handle empty rows, then hand the rest to ``backend``."""
+    a, b = problem.equality_matrix, problem.equality_rhs
+    empty = ~np.any(a, axis=1)
+    if not empty.any():
+        return backend.solve(problem)
+    start = time.perf_counter()
+    unbalanced = np.flatnonzero(empty & (np.abs(b) > problem.feasibility_tol))
+    if unbalanced.size:
+        y = np.zeros_like(b)
+        y[unbalanced[0]] = np.sign(b[unbalanced[0]])
+        return build_solution(
+            problem, backend=backend.name, status=SolverStatus.INFEASIBLE,
+            raw_status="presolve", iterations=0, started_at=start,
+            message=f"equality rows {unbalanced.tolist()} have no force that could balance them",
+            certificate=normalise_certificate(problem, y))
+    keep = ~empty
+    reduced = NonnegativeQP(objective_matrix=problem.objective_matrix, equality_matrix=a[keep],
+                            equality_rhs=b[keep], feasibility_tol=problem.feasibility_tol,
+                            certificate_bound=problem.certificate_bound)
+    inner = backend.solve(reduced)
+    multipliers = np.zeros_like(b)
+    multipliers[keep] = inner.multipliers
+    certificate = np.full_like(b, np.nan)
+    if inner.report.status is SolverStatus.INFEASIBLE:
+        certificate = np.zeros_like(b)
+        certificate[keep] = inner.certificate
+    return QPSolution(report=inner.report, x=inner.x, multipliers=multipliers,
+                      certificate=certificate)
