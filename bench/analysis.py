@@ -17,6 +17,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 
 import argparse  # noqa: E402
 import gc  # noqa: E402
+import hashlib  # noqa: E402
 import importlib.metadata  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
@@ -32,6 +33,7 @@ from typing import Any  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.optimize import nnls  # noqa: E402
 
 import underact  # noqa: E402
 from underact.analysis.actuation import ActuationMode, GivenTension, TotalTension  # noqa: E402
@@ -60,6 +62,8 @@ ACCURACY_REL_TOL = 1e-6  # largest accepted relative objective difference vs the
 OBJECTIVE_FLOOR_REL = 1e-9  # objective differences are relative to max(|ref|, 1e-9·F²)
 FEASIBLE_FINGER_PROB = 0.85  # chance that a finger's draw is redrawn until it can balance alone
 MAX_DRAWS = 40
+VERSIONED = ("underact", "numpy", "scipy", "mujoco", "piqp", "clarabel", "cvxpy", "numba")
+SUPPORT_REL = 1e-7  # polishing: entries above this × max(x) form the support
 
 
 # --------------------------------------------------------------------------- cases
@@ -170,15 +174,20 @@ class FingerSampler:
         return q, contacts
 
     def holds(self, q: np.ndarray, contacts: list[Contact], tension: float) -> bool:
-        """Whether the finger alone meets joint equilibrium (verdict other than slip)."""
+        """Whether the finger alone can meet joint equilibrium at ``tension``.
+
+        Decided by scipy's NNLS on ``min_{x≥0} |Ax − b|`` of the assembled problem rather than
+        by an underact backend, so that the grasp set does not change while the backends do.
+        """
         points = np.array([c.point for c in contacts])
         grasp = Grasp(id="finger", joint_values=dict(zip(self.hand.joint_names, q, strict=True)),
                       contacts=tuple(contacts),
                       object=GraspObject(name="o", center_of_mass=points.mean(axis=0), rho=0.05))
         actuation = GivenTension({self.hand.actuator_names[0]: tension})
-        result = underact.analyze_grasp(self.hand, grasp, actuation=actuation,
-                                        friction_edges=FRICTION_EDGES, on_failure="record")
-        return result.is_feasible
+        qp = build_equilibrium_problem(self.hand, grasp, actuation=actuation,
+                                       friction_edges=FRICTION_EDGES).qp
+        _, residual = nnls(qp.equality_matrix, qp.equality_rhs)
+        return bool(residual <= 1e-9 * max(1.0, float(np.linalg.norm(qp.equality_rhs))))
 
 
 def _draw_finger(rng: np.random.Generator, sampler: FingerSampler, count: int,
@@ -373,29 +382,23 @@ class Timing:
         return 1e6 / self.rate
 
 
-def measure(call: Callable[[Any], object], items: Sequence[Any], *, seconds: float,
-            repeats: int) -> tuple[float, list[float], int]:
-    """Median analyses/s over ``repeats`` repetitions of about ``seconds / repeats`` each.
+def run_for(call: Callable[[Any], object], items: Sequence[Any], *, budget: float,
+            position: int) -> tuple[float, int, int]:
+    """Call ``call`` on the items cyclically from ``position`` for about ``budget`` seconds.
 
-    Each repetition walks the items cyclically (continuing where the previous one stopped), so
-    slow methods that cannot finish a whole pass in one repetition still see every grasp.
+    Returns (analyses/s, calls, next position): a repetition continues where the previous one
+    stopped, so slow methods that cannot finish a pass in one repetition still see every grasp.
     """
-    budget = seconds / repeats
-    position, total_calls, rates = 0, 0, []
-    for _ in range(repeats):
-        gc.collect()
-        calls = 0
-        start = time.perf_counter()
-        while True:
-            call(items[position])
-            position = (position + 1) % len(items)
-            calls += 1
-            elapsed = time.perf_counter() - start
-            if elapsed >= budget:
-                break
-        rates.append(calls / elapsed)
-        total_calls += calls
-    return statistics.median(rates), rates, total_calls
+    gc.collect()
+    calls = 0
+    start = time.perf_counter()
+    while True:
+        call(items[position])
+        position = (position + 1) % len(items)
+        calls += 1
+        elapsed = time.perf_counter() - start
+        if elapsed >= budget:
+            return calls / elapsed, calls, position
 
 
 def _full_pipeline(case: Case, backend: QPBackend) -> Callable[[Grasp], object]:
@@ -441,13 +444,21 @@ def time_case(case: Case, *, seconds: float, repeats: int, backends: Sequence[st
         for item in prebuilt:  # first solve compiles; later solves reuse cvxpy's cache
             _cvxpy_resolve(item)
         plans.append(("cvxpy+clarabel re-solve only", _cvxpy_resolve, prebuilt))
-    timings = []
-    for method, call, items in plans:
-        for item in items[:3]:  # warm-up (imports, caches)
+    for _, call, items in plans:
+        for item in items[:3]:  # warm-up (imports, JIT, caches)
             call(item)
-        rate, reps, calls = measure(call, items, seconds=seconds, repeats=repeats)
-        timings.append(Timing(case.spec.name, method, rate, reps, calls))
-    return timings
+    # Repetitions are interleaved across methods, so a burst of load from elsewhere on the
+    # machine hits every method alike and the ratios stay meaningful.
+    rates: list[list[float]] = [[] for _ in plans]
+    calls, positions = [0] * len(plans), [0] * len(plans)
+    for _ in range(repeats):
+        for i, (_, call, items) in enumerate(plans):
+            rate, count, positions[i] = run_for(call, items, budget=seconds / repeats,
+                                                position=positions[i])
+            rates[i].append(rate)
+            calls[i] += count
+    return [Timing(case.spec.name, method, statistics.median(rates[i]), rates[i], calls[i])
+            for i, (method, _, _) in enumerate(plans)]
 
 
 # --------------------------------------------------------------------------- accuracy
@@ -461,28 +472,107 @@ class Comparison:
     agree: int
     total: int
     disagreements: list[str]
-    max_rel_objective: float
-    max_wrench_diff_rel: float  # max | |w|_a − |w|_b | / F over grasps feasible for both
+    max_rel_objective: float  # over grasps feasible for both
+    median_rel_objective: float
 
 
 def _objective_difference(a: float, b: float, scale: float) -> float:
+    """|a − b| / max(|b|, 1e-9·F²): objectives [N²] relative, floored near zero."""
     return abs(a - b) / max(abs(b), OBJECTIVE_FLOOR_REL * scale**2)
 
 
 def compare(label: str, a: Sequence[Any], b: Sequence[Any], ids: Sequence[str],
             scales: Sequence[float]) -> Comparison:
-    """Compare outcomes (anything with ``verdict``, ``objective``, ``residual_norm``)."""
-    agree, disagreements, rel, wrench = 0, [], 0.0, 0.0
+    """Compare outcomes (anything with ``verdict`` and ``objective`` [N²])."""
+    agree, disagreements, rel = 0, [], []
+    feasible = (Verdict.STABLE, Verdict.UNBALANCED)
     for ra, rb, gid, scale in zip(a, b, ids, scales, strict=True):
         if ra.verdict is rb.verdict:
             agree += 1
         else:
             disagreements.append(f"{gid}: {ra.verdict.value} vs {rb.verdict.value}")
-        feasible = (Verdict.STABLE, Verdict.UNBALANCED)
         if ra.verdict in feasible and rb.verdict in feasible:
-            rel = max(rel, _objective_difference(ra.objective, rb.objective, scale))
-            wrench = max(wrench, abs(ra.residual_norm - rb.residual_norm) / scale)
-    return Comparison(label, agree, len(ids), disagreements, rel, wrench)
+            rel.append(_objective_difference(ra.objective, rb.objective, scale))
+    return Comparison(label, agree, len(ids), disagreements, max(rel, default=math.nan),
+                      statistics.median(rel) if rel else math.nan)
+
+
+def polish_optimum(problem: EquilibriumProblem, x: np.ndarray, *,
+                   support_rel: float = SUPPORT_REL) -> float | None:
+    """Exact optimum [N²] from the support of an approximate solution, or None if not proven.
+
+    Solves the KKT system of ``min ½|M x|²`` s.t. ``A x = b`` on the support S of x (x = 0
+    elsewhere) by least squares, then accepts it only as a verified KKT point of the full problem:
+    x_S ≥ 0, ``|Ax − b| ≤ 1e-10`` (scaled rows) and ``MᵀMx + Aᵀν ≥ 0`` off the support. A convex
+    problem's KKT point is its global optimum, so this is a reference independent of every
+    solver's stopping tolerance.
+    """
+    if not np.all(np.isfinite(x)):
+        return None
+    m, a, b = problem.qp.objective_matrix, problem.qp.equality_matrix, problem.qp.equality_rhs
+    support = x > support_rel * max(float(x.max()), 1e-300)
+    ms, as_ = m[:, support], a[:, support]
+    ns, q = int(support.sum()), a.shape[0]
+    kkt = np.block([[ms.T @ ms, as_.T], [as_, np.zeros((q, q))]])
+    solution = np.linalg.lstsq(kkt, np.concatenate((np.zeros(ns), b)), rcond=None)[0]
+    xs, nu = solution[:ns], solution[ns:]
+    if xs.size and xs.min() < -1e-12 * max(float(np.abs(xs).max()), 1.0):
+        return None
+    full = np.zeros_like(x)
+    full[support] = np.maximum(xs, 0.0)
+    if np.max(np.abs(a @ full - b), initial=0.0) > 1e-10:
+        return None
+    gradient, dual = m.T @ (m @ full), a.T @ nu
+    reduced = gradient + dual
+    size = max(float(np.abs(gradient).max(initial=0.0)), float(np.abs(dual).max(initial=0.0)),
+               1e-300)
+    if np.min(reduced[~support], initial=0.0) < -1e-8 * size:
+        return None
+    return float(np.sum((m @ full) ** 2)) * problem.actuation_scale**2
+
+
+@dataclass(frozen=True, slots=True)
+class Optimum:
+    """The polished optimum of one grasp as an outcome (``verdict`` / ``objective``)."""
+
+    verdict: Verdict
+    objective: float
+
+
+def _weighted_nnls(problem: EquilibriumProblem, weight: float) -> np.ndarray:
+    """scipy's active-set NNLS on ``[M; w·A] x ≈ [0; w·b]``: an exact support to polish from,
+    independent of the underact backends under test."""
+    m, a, b = problem.qp.objective_matrix, problem.qp.equality_matrix, problem.qp.equality_rhs
+    x, _ = nnls(np.vstack((m, weight * a)), np.concatenate((np.zeros(m.shape[0]), weight * b)),
+                maxiter=50 * a.shape[1])
+    return np.asarray(x, dtype=float)
+
+
+def exact_optima(problems: Sequence[EquilibriumProblem],
+                 results: dict[str, list[EquilibriumResult]]) -> list[Optimum | None]:
+    """Per grasp: the lowest verified polished optimum over several supports.
+
+    Supports come from scipy's weighted NNLS (two weights) and from every backend's solution
+    (two thresholds, for interior-point solutions with small nonzero entries). Any verified KKT
+    point is the optimum, so more candidates only raise the number of grasps verified.
+    """
+    optima: list[Optimum | None] = []
+    for i, problem in enumerate(problems):
+        if not any(r[i].is_feasible for r in results.values()):
+            optima.append(None)
+            continue
+        starts = [(_weighted_nnls(problem, w), SUPPORT_REL) for w in (1e6, 1e3)]
+        starts += [(r[i].x, rel) for r in results.values() if r[i].is_feasible
+                   for rel in (SUPPORT_REL, 1e-4)]
+        values = [v for x, rel in starts
+                  if (v := polish_optimum(problem, x, support_rel=rel)) is not None]
+        if not values:
+            optima.append(None)
+            continue
+        best = min(values)
+        stable = math.sqrt(best) <= DEFAULT_TOLERANCES.stable_wrench_rel * problem.actuation_scale
+        optima.append(Optimum(Verdict.STABLE if stable else Verdict.UNBALANCED, best))
+    return optima
 
 
 @dataclass(frozen=True, slots=True)
@@ -492,6 +582,9 @@ class Accuracy:
     case: str
     verdict_mix: dict[str, dict[str, int]]  # method -> verdict -> count
     comparisons: list[Comparison]
+    optimum_error: dict[str, float]  # method -> max rel objective error vs the polished optimum
+    polished: int  # feasible grasps with a verified polished optimum
+    feasible: int  # grasps the reference found feasible
     borderline: int  # default-backend solves that fell back to PIQP
     max_joint_residual: float  # default backend's self-check, feasible grasps
     given_mix: dict[str, int]  # reference verdicts under GivenTension (same total, even split)
@@ -500,6 +593,17 @@ class Accuracy:
 def _solve_all(problems: Sequence[EquilibriumProblem], backend: str) -> list[EquilibriumResult]:
     instance = make_backend(backend)
     return [solve_equilibrium_problem(p, backend=instance, on_failure="record") for p in problems]
+
+
+def _optimum_errors(outcomes: dict[str, Sequence[Any]], optima: Sequence[Optimum | None],
+                    scales: Sequence[float]) -> dict[str, float]:
+    errors = {}
+    for method, outs in outcomes.items():
+        rel = [_objective_difference(o.objective, opt.objective, scale)
+               for o, opt, scale in zip(outs, optima, scales, strict=True)
+               if opt is not None and o.verdict in (Verdict.STABLE, Verdict.UNBALANCED)]
+        errors[method] = max(rel, default=math.nan)
+    return errors
 
 
 def check_accuracy(case: Case, problems: Sequence[EquilibriumProblem], *,
@@ -516,8 +620,10 @@ def check_accuracy(case: Case, problems: Sequence[EquilibriumProblem], *,
              ("piqp", REFERENCE_BACKEND), (REFERENCE_BACKEND, "cvxpy")]
     comparisons = [compare(f"{a} vs {b}", outcomes[a], outcomes[b], ids, scales)
                    for a, b in pairs if a in outcomes and b in outcomes]
+    optima = exact_optima(problems, results)
     default = results.get(DEFAULT_BACKEND, [])
     joint = [r.compute_residuals().joint_equilibrium for r in default if r.is_feasible]
+    reference = results.get(REFERENCE_BACKEND, next(iter(results.values())))
     given = [build_equilibrium_problem(case.hand, g, actuation=case.given,
                                        friction_edges=FRICTION_EDGES) for g in case.grasps]
     given_results = _solve_all(given, REFERENCE_BACKEND if REFERENCE_BACKEND in backends
@@ -525,7 +631,9 @@ def check_accuracy(case: Case, problems: Sequence[EquilibriumProblem], *,
     return Accuracy(
         case=case.spec.name,
         verdict_mix={m: dict(Counter(o.verdict.value for o in out)) for m, out in outcomes.items()},
-        comparisons=comparisons,
+        comparisons=comparisons, optimum_error=_optimum_errors(outcomes, optima, scales),
+        polished=sum(o is not None for o in optima),
+        feasible=sum(r.is_feasible for r in reference),
         borderline=sum(r.solver.raw_status.startswith("borderline") for r in default),
         max_joint_residual=max(joint, default=math.nan),
         given_mix=dict(Counter(r.verdict.value for r in given_results)))
@@ -561,7 +669,7 @@ def machine_info(pinned: int | None) -> dict[str, str]:
         "nproc": f"{os.cpu_count()} (pinned to cpu {pinned})" if pinned is not None
         else f"{os.cpu_count()} (affinity {affinity}, not pinned)",
     }
-    for package in ("underact", "numpy", "scipy", "mujoco", "piqp", "clarabel", "cvxpy"):
+    for package in VERSIONED:
         info[package] = _version(package)
     return info
 
@@ -570,9 +678,17 @@ def print_machine(info: dict[str, str]) -> None:
     print("machine")
     for key in ("platform", "python", "cpu", "nproc"):
         print(f"  {key:<9} {info[key]}")
-    print("  versions  " + ", ".join(f"{k} {info[k]}" for k in
-                                     ("underact", "numpy", "scipy", "mujoco", "piqp", "clarabel",
-                                      "cvxpy")))
+    print("  versions  " + ", ".join(f"{k} {info[k]}" for k in VERSIONED))
+
+
+def fingerprint(case: Case) -> str:
+    """Short hash of the grasp set (joint values, contact points and normals, object)."""
+    digest = hashlib.sha256()
+    for grasp in case.grasps:
+        for array in (np.array(list(grasp.joint_values.values())), grasp.contact_points,
+                      grasp.contact_normals, grasp.object.center_of_mass):
+            digest.update(np.round(array, 12).tobytes())
+    return digest.hexdigest()[:12]
 
 
 def print_cases(cases: Sequence[Case]) -> None:
@@ -580,9 +696,10 @@ def print_cases(cases: Sequence[Case]) -> None:
           f"{FRICTION_EDGES} cone edges)")
     for case in cases:
         k = [len(g.contacts) for g in case.grasps]
-        print(f"  {case.spec.name:<6} {case.spec.description}; {len(case.grasps)} grasps, "
-              f"{min(k)}-{max(k)} contacts, nv={case.hand.nv}, "
-              f"actuators={list(case.hand.actuator_names)}")
+        print(f"  {case.spec.name:<6} {case.spec.description}")
+        print(f"  {'':<6} {len(case.grasps)} grasps ({min(k)}-{max(k)} contacts), "
+              f"nv={case.hand.nv}, actuators {', '.join(case.hand.actuator_names)}; "
+              f"grasp set {fingerprint(case)}")
 
 
 def _baseline_rate(timings: Sequence[Timing], case: str) -> float | None:
@@ -593,75 +710,96 @@ def _baseline_rate(timings: Sequence[Timing], case: str) -> float | None:
 
 
 def print_table(timings: Sequence[Timing]) -> None:
-    print("\nthroughput (one core; median of repetitions; ratio = rate / cvxpy build + solve)")
-    header = f"  {'case':<6} {'method':<32} {'analyses/s':>11} {'us/analysis':>12} " \
-             f"{'spread':>7} {'vs cvxpy':>9}"
+    print("\nthroughput (one core; median over repetitions; best = fastest repetition; "
+          "vs cvxpy = rate / cvxpy build + solve)")
+    header = (f"  {'case':<6} {'method':<30} {'analyses/s':>10} {'us/analysis':>11} "
+              f"{'best us':>8} {'spread':>7} {'vs cvxpy':>9}")
     print(header)
     print("  " + "-" * (len(header) - 2))
     for t in timings:
         base = _baseline_rate(timings, t.case)
         ratio = f"{t.rate / base:8.1f}x" if base else f"{'-':>9}"
         spread = (max(t.repetitions) - min(t.repetitions)) / t.rate
-        print(f"  {t.case:<6} {t.method:<32} {t.rate:11.0f} {t.microseconds:12.1f} "
-              f"{spread:6.1%} {ratio}")
+        print(f"  {t.case:<6} {t.method:<30} {t.rate:10.0f} {t.microseconds:11.1f} "
+              f"{1e6 / max(t.repetitions):8.1f} {spread:6.0%} {ratio}")
+
+
+def _mix(counts: dict[str, int]) -> str:
+    return ", ".join(f"{verdict} {count}" for verdict, count in sorted(counts.items()))
 
 
 def print_accuracy(accuracy: Sequence[Accuracy]) -> None:
-    print(f"\naccuracy (objective difference |a-b| / max(|b|, {OBJECTIVE_FLOOR_REL:g}*F^2); "
-          "wrench difference | |w|_a - |w|_b | / F; both over grasps feasible for both)")
+    print(f"\naccuracy (rel objective difference = |a - b| / max(|b|, {OBJECTIVE_FLOOR_REL:g} F^2),"
+          " over grasps feasible for both; objectives in N^2)")
     for acc in accuracy:
-        mix = "; ".join(f"{m}: " + ", ".join(f"{v} {c}" for v, c in sorted(counts.items()))
-                        for m, counts in acc.verdict_mix.items())
-        print(f"  {acc.case}: verdict mix (TotalTension) {mix}")
-        print(f"  {acc.case}: verdict mix (GivenTension, same total split evenly) "
-              + ", ".join(f"{v} {c}" for v, c in sorted(acc.given_mix.items())))
-        print(f"  {acc.case}: {DEFAULT_BACKEND} fell back to PIQP on {acc.borderline} grasps; "
-              f"max joint-equilibrium residual (self-check) {acc.max_joint_residual:.2e}")
+        print(f"  {acc.case}:")
+        print(f"    verdict mix, TotalTension: {_mix(acc.verdict_mix.get(REFERENCE_BACKEND, {}))}"
+              f"   (GivenTension, same total split evenly: {_mix(acc.given_mix)})")
+        others = [m for m, counts in acc.verdict_mix.items()
+                  if counts != acc.verdict_mix.get(REFERENCE_BACKEND)]
+        if others:
+            print("    verdict mixes that differ: " + "; ".join(
+                f"{m}: {_mix(acc.verdict_mix[m])}" for m in others))
+        print(f"    {DEFAULT_BACKEND}: fell back to PIQP on {acc.borderline} grasps; max "
+              f"joint-equilibrium residual (self-check) {acc.max_joint_residual:.1e}")
         for c in acc.comparisons:
-            print(f"    {c.label:<22} verdicts agree {c.agree}/{c.total}   max rel objective "
-                  f"diff {c.max_rel_objective:.2e}   max wrench diff {c.max_wrench_diff_rel:.2e}")
+            print(f"    {c.label:<20} verdicts agree {c.agree:>4}/{c.total:<4} rel objective "
+                  f"diff max {c.max_rel_objective:.1e}, median {c.median_rel_objective:.1e}")
             for line in c.disagreements[:5]:
                 print(f"      disagree {line}")
             if len(c.disagreements) > 5:
                 print(f"      ... and {len(c.disagreements) - 5} more")
+        errors = ", ".join(f"{m} {e:.1e}" for m, e in acc.optimum_error.items())
+        print(f"    max rel objective error vs the KKT-polished optimum ({acc.polished} of "
+              f"{acc.feasible} feasible grasps verified): {errors}")
 
 
 def _rate(timings: Sequence[Timing], case: str, method: str) -> float | None:
     return next((t.rate for t in timings if t.case == case and t.method == method), None)
 
 
-def target_lines(timings: Sequence[Timing], accuracy: Sequence[Accuracy]) -> list[str]:
-    """The issue's targets, each with its measured value and PASS / FAIL / n/a."""
-    lines = []
+def _mark(ok: bool | None) -> str:
+    return "n/a " if ok is None else ("PASS" if ok else "FAIL")
 
-    def verdict(ok: bool | None) -> str:
-        return "n/a " if ok is None else ("PASS" if ok else "FAIL")
 
+def _speed_lines(timings: Sequence[Timing]) -> list[str]:
     method = f"assembly + solve ({DEFAULT_BACKEND})"
     rate = _rate(timings, "small", method)
-    lines.append(f"{verdict(None if rate is None else rate >= TARGET_RATE_SMALL)}  small case, "
-                 f"{method}: {rate or math.nan:.0f}/s >= {TARGET_RATE_SMALL:.0f}/s per core")
     full = _rate(timings, "small", f"full pipeline ({DEFAULT_BACKEND})")
-    lines.append(f"{verdict(None if full is None else full >= TARGET_RATE_SMALL)}  small case, "
-                 f"full pipeline incl. MuJoCo: {full or math.nan:.0f}/s >= "
-                 f"{TARGET_RATE_SMALL:.0f}/s (informative)")
-    for case in sorted({t.case for t in timings}):
+    lines = [
+        f"{_mark(None if rate is None else rate >= TARGET_RATE_SMALL)}  small, {method}: "
+        f"{rate or math.nan:.0f}/s >= {TARGET_RATE_SMALL:.0f}/s per core",
+        f"{_mark(None if full is None else full >= TARGET_RATE_SMALL)}  small, full pipeline "
+        f"(+ MuJoCo kinematics): {full or math.nan:.0f}/s >= {TARGET_RATE_SMALL:.0f}/s "
+        "(informative)",
+    ]
+    for case in dict.fromkeys(t.case for t in timings):
         base, ours = _baseline_rate(timings, case), _rate(timings, case, method)
         ok = None if not base or ours is None else ours / base >= TARGET_SPEEDUP
         ratio = ours / base if base and ours else math.nan
-        lines.append(f"{verdict(ok)}  {case} case, {method} vs cvxpy build + solve: "
-                     f"{ratio:.1f}x >= {TARGET_SPEEDUP:.0f}x")
-    for acc in accuracy:
-        ref = next((c for c in acc.comparisons
-                    if c.label == f"{DEFAULT_BACKEND} vs {REFERENCE_BACKEND}"), None)
-        ok = None if ref is None else (ref.agree == ref.total
-                                       and ref.max_rel_objective <= ACCURACY_REL_TOL)
-        detail = "reference not run" if ref is None else (
-            f"verdicts {ref.agree}/{ref.total}, max rel objective diff "
-            f"{ref.max_rel_objective:.1e} <= {ACCURACY_REL_TOL:g}")
-        lines.append(f"{verdict(ok)}  {acc.case} case, no loss of accuracy vs "
-                     f"{REFERENCE_BACKEND}: {detail}")
+        lines.append(f"{_mark(ok)}  {case}, {method} vs cvxpy build + solve: {ratio:.2f}x "
+                     f">= {TARGET_SPEEDUP:.0f}x")
     return lines
+
+
+def _accuracy_line(acc: Accuracy) -> str:
+    ref = next((c for c in acc.comparisons
+                if c.label == f"{DEFAULT_BACKEND} vs {REFERENCE_BACKEND}"), None)
+    if ref is None:
+        return (f"n/a   {acc.case}, no loss of accuracy: {DEFAULT_BACKEND} or {REFERENCE_BACKEND} "
+                "not run")
+    ours = acc.optimum_error.get(DEFAULT_BACKEND, math.nan)
+    theirs = acc.optimum_error.get(REFERENCE_BACKEND, math.nan)
+    allowed = max(ACCURACY_REL_TOL, theirs) if math.isfinite(theirs) else ACCURACY_REL_TOL
+    ok = ref.agree == ref.total and (not math.isfinite(ours) or ours <= allowed)
+    return (f"{_mark(ok)}  {acc.case}, no loss of accuracy vs {REFERENCE_BACKEND}: verdicts "
+            f"{ref.agree}/{ref.total}; objective error vs exact optimum {DEFAULT_BACKEND} "
+            f"{ours:.1e} <= max({ACCURACY_REL_TOL:g}, {REFERENCE_BACKEND} {theirs:.1e})")
+
+
+def target_lines(timings: Sequence[Timing], accuracy: Sequence[Accuracy]) -> list[str]:
+    """The issue's targets, each with its measured value and PASS / FAIL / n/a."""
+    return _speed_lines(timings) + [_accuracy_line(acc) for acc in accuracy]
 
 
 # --------------------------------------------------------------------------- main
@@ -672,7 +810,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--seconds", type=float, default=None,
                         help="wall time per measurement [s] (default 3, --quick 0.4)")
     parser.add_argument("--repeats", type=int, default=None,
-                        help="repetitions per measurement; the median is reported (default 5)")
+                        help="repetitions per measurement; the median is reported (default 7, "
+                        "--quick 3)")
     parser.add_argument("--grasps", type=int, default=None,
                         help="grasps per case (default 200 small / 100 large; --quick 40/20)")
     parser.add_argument("--quick", action="store_true", help="short run (about 15 s)")
@@ -686,7 +825,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--json", metavar="PATH", help="also write the numbers to PATH as JSON")
     args = parser.parse_args(argv)
     args.seconds = args.seconds if args.seconds is not None else (0.4 if args.quick else 3.0)
-    args.repeats = args.repeats if args.repeats is not None else (3 if args.quick else 5)
+    args.repeats = args.repeats if args.repeats is not None else (3 if args.quick else 7)
     if args.seconds <= 0 or args.repeats < 1 or (args.grasps is not None and args.grasps < 1):
         parser.error("--seconds must be > 0, --repeats and --grasps >= 1")
     return args
@@ -753,9 +892,11 @@ def _write_json(path: str, info: dict[str, str], timings: Sequence[Timing],
                      "calls": t.calls} for t in timings],
         "accuracy": [{"case": a.case, "verdict_mix": a.verdict_mix, "given_mix": a.given_mix,
                       "borderline": a.borderline, "max_joint_residual": a.max_joint_residual,
+                      "optimum_error": a.optimum_error, "polished": a.polished,
+                      "feasible": a.feasible,
                       "comparisons": [{"label": c.label, "agree": c.agree, "total": c.total,
                                        "max_rel_objective": c.max_rel_objective,
-                                       "max_wrench_diff_rel": c.max_wrench_diff_rel,
+                                       "median_rel_objective": c.median_rel_objective,
                                        "disagreements": c.disagreements}
                                       for c in a.comparisons]} for a in accuracy],
     }

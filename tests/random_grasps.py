@@ -42,7 +42,8 @@ def random_grasp(rng: np.random.Generator, hand: Hand, specs: list[FingerSpec],
     mujoco.mj_kinematics(model, data)
     items = []
     # every finger touches with its distal link, so most joints can be balanced
-    choices = [(f, f.num_joints - 1) for f in specs if rng.random() < 0.9]
+    choices = [(f, f.num_joints - 1) for f in specs if rng.random() < 0.9] or [
+        (specs[0], specs[0].num_joints - 1)]
     for _ in range(contacts):
         finger = specs[rng.integers(len(specs))]
         choices.append((finger, int(rng.integers(finger.num_joints))))

@@ -36,6 +36,8 @@ class Tolerances:
         receives a one-sided reaction.
     penalty_weight
         Weight w of the equality rows in the dense NNLS backend ([M; w·A] x ≈ [0; w·b]).
+        The weighted solution picks the support; a polish on that support then meets the
+        equalities to rounding (see :mod:`underact.solvers.nnls_backend`).
     """
 
     stable_wrench_rel: float = 1e-6

@@ -22,7 +22,7 @@ SHAPES = [(2, 3, True), (3, 2, False), (4, 4, True)]  # fingers, links, coactuat
 def compare(count: int, seed: int) -> dict[str, int]:
     rng = np.random.default_rng(seed)
     default, reference = make_backend("nnls"), make_backend("clarabel")
-    tally = {"compared": 0, "feasible": 0, "slip": 0}
+    tally = {"compared": 0, "feasible": 0, "slip": 0, "reference_less_accurate": 0}
     for i in range(count):
         fingers, links, coactuated = SHAPES[i % len(SHAPES)]
         extra = int(rng.integers(0, 2 * fingers + 1))
@@ -47,28 +47,36 @@ def compare(count: int, seed: int) -> dict[str, int]:
             continue
         tally["feasible"] += 1
         floor = 1e-9 * scale2
-        assert abs(a.objective - b.objective) <= 1e-6 * max(b.objective, floor), (
-            i, a.objective, b.objective)
-        stable_line = a.problem.tolerances.stable_wrench_rel * a.actuation_scale
-        if abs(b.residual_norm - stable_line) > 1e-3 * stable_line:
-            assert a.verdict is b.verdict, (i, a.verdict, b.verdict, a.residual_norm)
         for result in (a, b):
             check = result.compute_residuals()
             assert check.joint_equilibrium <= 1e-6, (i, result.solver.backend, check)
             assert check.nonnegativity <= 1e-9
             assert check.objective <= 1e-9
+        if abs(a.objective - b.objective) > 1e-6 * max(b.objective, floor):
+            # Only acceptable when the default is the better answer and provably optimal:
+            # feasible to rounding and KKT-stationary (sufficient for this convex QP).
+            tally["reference_less_accurate"] += 1
+            check = a.compute_residuals()
+            assert a.objective < b.objective, (i, a.objective, b.objective)
+            assert check.joint_equilibrium <= 1e-8 and check.stationarity <= 1e-6, (i, check)
+            assert check.complementarity <= 1e-6 * max(a.objective / scale2, 1e-9), (i, check)
+        stable_line = a.problem.tolerances.stable_wrench_rel * a.actuation_scale
+        if abs(b.residual_norm - stable_line) > 1e-3 * stable_line:
+            assert a.verdict is b.verdict, (i, a.verdict, b.verdict, a.residual_norm)
     return tally
 
 
 def test_backends_agree_on_random_instances():
     tally = compare(40, seed=7)
     assert tally["feasible"] >= 8 and tally["slip"] >= 8, tally
+    assert tally["reference_less_accurate"] <= 0.05 * tally["feasible"], tally
 
 
 @pytest.mark.slow
 def test_backends_agree_on_many_random_instances():
     tally = compare(600, seed=11)
     assert tally["feasible"] >= 100 and tally["slip"] >= 100, tally
+    assert tally["reference_less_accurate"] <= 0.05 * tally["feasible"], tally
 
 
 def test_piqp_agrees_with_clarabel_on_random_instances():

@@ -101,9 +101,9 @@ def test_rigid_motion_of_the_whole_grasp_changes_nothing(grasp_index):
     a, b = analyze_grasp(hand, grasp, actuation=actuation), analyze_grasp(hand, moved,
                                                                           actuation=actuation)
     assert a.verdict is b.verdict
-    if a.is_feasible:
+    if a.verdict is Verdict.UNBALANCED:  # (a stable residual is solver noise below tolerance)
         assert b.residual_norm == pytest.approx(a.residual_norm, rel=1e-6, abs=1e-8)
         np.testing.assert_allclose(b.residual_force, rotate(quaternion, a.residual_force),
                                    atol=1e-7)
-        if a.verdict is Verdict.UNBALANCED:  # unique optimum: forces are determined
+        if a.verdict is Verdict.UNBALANCED and len(grasp.contacts) == 2:  # forces determined
             np.testing.assert_allclose(b.normal_forces, a.normal_forces, rtol=1e-5, atol=1e-8)

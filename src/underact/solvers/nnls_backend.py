@@ -1,11 +1,18 @@
-"""Dense NNLS backend: the equality-weighted least-squares form of the per-grasp QP.
+"""Dense NNLS backend: the equality-weighted least-squares form of the per-grasp QP, polished.
 
-``min ½|Mx|² s.t. Ax = b, x ≥ 0`` is solved as the nonnegative least-squares problem
-``min |[M; w·A] x − [0; w·b]|`` (Lawson–Hanson, scipy's compiled ``nnls``). When the weighted
-solution misses ``Ax = b``, a phase-1 NNLS ``min_{x≥0} |Ax − b|`` decides: its residual
-``y = b − Ax*`` satisfies ``Aᵀy ≤ 0`` and ``bᵀy = |y|²`` at optimality (the NNLS KKT conditions),
-which is exactly a Farkas certificate, verified before it is believed. Borderline cases that are
-neither certified infeasible nor met by the weighted solve are handed to the exact PIQP backend.
+``min ½|Mx|² s.t. Ax = b, x ≥ 0`` is solved in three steps:
+
+1. the weighted nonnegative least-squares problem ``min |[M; w·A] x − [0; w·b]|`` (Lawson–Hanson,
+   scipy's compiled ``nnls``) picks the support of the solution; it meets ``Ax = b`` only to
+   about ``|ν|/w²``, which can move the objective by 1e-5 relative on ill-conditioned grasps;
+2. a polish solves the equality-constrained least squares exactly on that support (one KKT
+   solve), which meets ``Ax = b`` to rounding and yields the multipliers ν;
+3. when the weighted solution misses ``Ax = b``, a phase-1 NNLS ``min_{x≥0} |Ax − b|`` decides:
+   its residual ``y = b − Ax*`` satisfies ``Aᵀy ≤ 0`` and ``bᵀy = |y|²`` at optimality (the NNLS
+   KKT conditions), which is exactly a Farkas certificate, verified before it is believed.
+
+Anything left undecided (no legal point, no certificate) goes to the exact interior-point
+solvers, PIQP then Clarabel, and the report says so.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.linalg
 from scipy.optimize import nnls
 
 from underact.solvers.base import (
@@ -27,22 +35,21 @@ from underact.solvers.base import (
 )
 from underact.typed import FloatArray
 
-__all__ = ["NNLSBackend", "phase1_certificate"]
+__all__ = ["NNLSBackend", "phase1_certificate", "polish_on_support"]
 
 
-def _nnls(matrix: FloatArray, rhs: FloatArray) -> tuple[FloatArray | None, int]:
-    """Run scipy's NNLS; ``(None, maxiter)`` when it hit its iteration limit."""
-    maxiter = 10 * matrix.shape[1]
+def _nnls(matrix: FloatArray, rhs: FloatArray) -> FloatArray | None:
+    """scipy's NNLS, or None when it stopped at its iteration limit."""
     try:
-        x, _ = nnls(matrix, rhs, maxiter=maxiter)
+        x, _ = nnls(matrix, rhs, maxiter=10 * matrix.shape[1] + 10)
     except RuntimeError:  # scipy raises on "Maximum number of iterations reached"
-        return None, maxiter
-    return np.asarray(x, dtype=float), -1
+        return None
+    return np.asarray(x, dtype=float)
 
 
 def phase1_certificate(problem: NonnegativeQP) -> FloatArray | None:
     """Farkas vector from ``min_{x≥0} |Ax − b|``, normalised to ``bᵀy = 1``; None if not proven."""
-    x1, _ = _nnls(problem.equality_matrix, problem.equality_rhs)
+    x1 = _nnls(problem.equality_matrix, problem.equality_rhs)
     if x1 is None:
         return None
     y = problem.equality_rhs - problem.equality_matrix @ x1
@@ -51,8 +58,37 @@ def phase1_certificate(problem: NonnegativeQP) -> FloatArray | None:
     return normalise_certificate(problem, y)
 
 
+def polish_on_support(problem: NonnegativeQP, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Exact ``min ½|Mz|² s.t. Az = b`` with z zero off the support of x (KKT solve).
+
+    Returns
+    -------
+    z
+        (n,) float; may have negative entries when the support was wrong.
+    multipliers
+        (q,) float, ν with ``MᵀMz + Aᵀν = 0`` on the support (the module convention).
+    """
+    support = np.flatnonzero(x > 0.0)
+    s, q = support.size, problem.equality_rhs.shape[0]
+    m_s = problem.objective_matrix[:, support]
+    a_s = problem.equality_matrix[:, support]
+    kkt = np.zeros((s + q, s + q))
+    kkt[:s, :s] = m_s.T @ m_s
+    kkt[:s, s:] = a_s.T
+    kkt[s:, :s] = a_s
+    rhs = np.zeros(s + q)
+    rhs[s:] = problem.equality_rhs
+    try:
+        solution = np.linalg.solve(kkt, rhs)
+    except np.linalg.LinAlgError:  # singular KKT (dependent rows or free directions)
+        solution = scipy.linalg.lstsq(kkt, rhs, lapack_driver="gelsy", check_finite=False)[0]
+    z = np.zeros_like(x)
+    z[support] = solution[:s]
+    return z, solution[s:]
+
+
 class NNLSBackend:
-    """Weighted NNLS with a certified phase 1 (default backend for the per-grasp problem)."""
+    """Weighted NNLS + polish + certified phase 1 (default backend for the per-grasp problem)."""
 
     name = "nnls"
 
@@ -64,36 +100,52 @@ class NNLSBackend:
         start = time.perf_counter()
         m, a, b = problem.objective_matrix, problem.equality_matrix, problem.equality_rhs
         w = self.penalty_weight
-        stacked = np.vstack((m, w * a))
-        rhs = np.concatenate((np.zeros(m.shape[0]), w * b))
-        x, limit = _nnls(stacked, rhs)
-        if x is not None and equality_violation(problem, x) <= problem.feasibility_tol:
-            multipliers = (w * w) * (a @ x - b)
-            return build_solution(problem, backend=self.name, status=SolverStatus.OPTIMAL,
-                                  raw_status="weighted nnls", iterations=-1, started_at=start,
-                                  x=x, multipliers=multipliers)
-        certificate = phase1_certificate(problem)
-        if certificate is not None:
-            return build_solution(problem, backend=self.name, status=SolverStatus.INFEASIBLE,
-                                  raw_status="phase-1 farkas", iterations=-1, started_at=start,
-                                  certificate=certificate)
-        return self._borderline(problem, start, limit)
+        x = _nnls(np.vstack((m, w * a)), np.concatenate((np.zeros(m.shape[0]), w * b)))
+        if x is not None:
+            legal = self._legal_point(problem, x)
+            if legal is not None:
+                z, nu, raw = legal
+                return build_solution(problem, backend=self.name, status=SolverStatus.OPTIMAL,
+                                      raw_status=raw, iterations=-1, started_at=start, x=z,
+                                      multipliers=nu)
+            if equality_violation(problem, x) > problem.feasibility_tol:
+                certificate = phase1_certificate(problem)
+                if certificate is not None:
+                    return build_solution(problem, backend=self.name,
+                                          status=SolverStatus.INFEASIBLE,
+                                          raw_status="phase-1 farkas", iterations=-1,
+                                          started_at=start, certificate=certificate)
+        return self._borderline(problem, start, stopped=x is None)
 
-    def _borderline(self, problem: NonnegativeQP, start: float, limit: int) -> QPSolution:
-        """Neither met nor certified: ask the exact interior-point solver."""
+    @staticmethod
+    def _legal_point(problem: NonnegativeQP,
+                     x: FloatArray) -> tuple[FloatArray, FloatArray, str] | None:
+        """The polished point if it is legal, else x if it is, else None."""
+        z, nu = polish_on_support(problem, x)
+        if (np.all(np.isfinite(z)) and float(z.min()) >= -problem.feasibility_tol
+                and equality_violation(problem, z) <= problem.feasibility_tol):
+            return np.maximum(z, 0.0), nu, "weighted nnls + polish"
+        if equality_violation(problem, x) <= problem.feasibility_tol:
+            return x, np.full(problem.equality_rhs.shape, np.nan), "weighted nnls"
+        return None
+
+    def _borderline(self, problem: NonnegativeQP, start: float, *, stopped: bool) -> QPSolution:
+        """Neither a legal point nor a certificate: ask the exact solvers (PIQP, Clarabel)."""
+        from underact.solvers.clarabel_backend import ClarabelBackend
         from underact.solvers.piqp_backend import PIQPBackend
 
         exact = PIQPBackend().solve(problem)
+        if not exact.report.status.is_answer:
+            exact = ClarabelBackend().solve(problem)
         report = SolverReport(
             backend=self.name,
             status=exact.report.status,
-            raw_status=f"borderline -> piqp: {exact.report.raw_status}",
+            raw_status=f"borderline -> {exact.report.backend}: {exact.report.raw_status}",
             iterations=exact.report.iterations,
             solve_time_s=time.perf_counter() - start,
-            message="weighted NNLS missed the equalities"
-            + (f" (iteration limit {limit})" if limit > 0 else "")
-            + "; phase 1 did not certify infeasibility; resolved by PIQP. "
-            + exact.report.message,
+            message=("weighted NNLS hit its iteration limit" if stopped
+                     else "weighted NNLS gave no legal point and phase 1 no certificate")
+            + f"; resolved by {exact.report.backend}. {exact.report.message}".rstrip(),
         )
         return QPSolution(report=report, x=exact.x, multipliers=exact.multipliers,
                           certificate=exact.certificate)

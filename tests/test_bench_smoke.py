@@ -1,0 +1,38 @@
+"""Smoke test of bench/analysis.py: it imports and runs end to end in its quickest mode.
+
+No timing assertions: the numbers depend on the machine.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "bench" / "analysis.py"
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                    "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS",
+                    "RAYON_NUM_THREADS")
+
+
+@pytest.mark.slow
+def test_bench_runs_in_quickest_mode(monkeypatch: pytest.MonkeyPatch,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    for variable in THREAD_VARIABLES:  # the module forces these to 1; restore them afterwards
+        monkeypatch.setenv(variable, "1")
+    spec = importlib.util.spec_from_file_location("underact_bench_analysis", BENCH)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)  # dataclasses look the module up
+    spec.loader.exec_module(module)
+
+    status = module.main(["--quick", "--seconds", "0.02", "--repeats", "1", "--grasps", "3",
+                          "--no-pin"])
+
+    assert status == 0
+    out = capsys.readouterr().out
+    for section in ("machine", "throughput", "accuracy", "targets"):
+        assert section in out
+    assert "assembly + solve (nnls)" in out
