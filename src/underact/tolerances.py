@@ -51,7 +51,8 @@ class Tolerances:
                      "penalty_weight"):
             value = getattr(self, name)
             if not (value > 0.0 and value < float("inf")):
-                raise ProblemDefinitionError(f"Tolerances.{name} must be finite and > 0, got {value}")
+                raise ProblemDefinitionError(
+                    f"Tolerances.{name} must be finite and > 0, got {value}")
         if not (0.0 <= self.limit_contact < float("inf")):
             raise ProblemDefinitionError(
                 f"Tolerances.limit_contact must be finite and >= 0, got {self.limit_contact}"

@@ -10,6 +10,7 @@ from underact.analysis.problem import (
     EquilibriumProblem,
     assemble_equilibrium_problem,
     build_equilibrium_problem,
+    build_equilibrium_problems,
 )
 from underact.analysis.result import EquilibriumResiduals, EquilibriumResult, Verdict
 
@@ -26,5 +27,6 @@ __all__ = [
     "analyze_grasps",
     "assemble_equilibrium_problem",
     "build_equilibrium_problem",
+    "build_equilibrium_problems",
     "solve_equilibrium_problem",
 ]

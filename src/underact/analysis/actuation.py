@@ -22,10 +22,10 @@ from types import MappingProxyType
 import numpy as np
 
 from underact.exceptions import ModelError, ProblemDefinitionError, format_choices
-from underact.typed import FloatArray
+from underact.typed import FloatArray, IntArray
 
-__all__ = ["ActuationMode", "GivenTension", "TensionBounds", "TotalTension",
-           "resolve_forces"]
+__all__ = ["ActuationBlocks", "ActuationMode", "GivenTension", "TensionBounds", "TotalTension",
+           "build_actuation_blocks", "resolve_forces"]
 
 
 def _frozen_mapping(values: Mapping[str, float]) -> Mapping[str, float]:
@@ -90,3 +90,68 @@ def resolve_forces(values: Mapping[str, float], names: Sequence[str], *, default
         raise ProblemDefinitionError(f"{what}: forces must be >= 0 N (tendons only pull); "
                                      f"check {bad}")
     return vector
+
+
+@dataclass(frozen=True, slots=True)
+class ActuationBlocks:
+    """The actuation part of the equilibrium problem (see :mod:`underact.analysis.problem`)."""
+
+    mode: str
+    num_free: int
+    offset: FloatArray  # (n_actuator,) a_0 [N]
+    extra_actuator: FloatArray  # (r, n_free) coefficients of a' in the extra rows
+    extra_rhs: FloatArray  # (r,) [N]
+    slack_rows: IntArray  # actuators with a finite upper bound (last rows of the extra block)
+    tension_scale: float  # [N]
+    tension_floor: float  # [N] least total tension any admissible actuation applies
+
+
+def build_actuation_blocks(actuation: ActuationMode, names: tuple[str, ...],
+                           ratio: FloatArray) -> ActuationBlocks:
+    """Actuation rows, offsets and scales of the equilibrium QP for one actuation mode.
+
+    Raises
+    ------
+    ModelError
+        Unknown actuator names.
+    ProblemDefinitionError
+        Negative, NaN or crossed forces/bounds, or free forces on a hand without actuators.
+    """
+    n_act = len(names)
+    column_sum = ratio.sum(axis=0) if n_act else np.zeros(0)
+    none = np.zeros(0, dtype=np.intp)
+    if isinstance(actuation, GivenTension):
+        forces = resolve_forces(actuation.forces, names, default=0.0, what="given tension")
+        if not np.all(np.isfinite(forces)):
+            raise ProblemDefinitionError("given tensions must be finite")
+        tension = float(column_sum @ forces)
+        return ActuationBlocks("given", 0, forces, np.zeros((0, 0)), np.zeros(0), none,
+                                tension, tension)
+    if n_act == 0:
+        raise ProblemDefinitionError("the hand has no actuators, so its forces cannot be free")
+    if isinstance(actuation, TotalTension):
+        return ActuationBlocks("total", n_act, np.zeros(n_act), np.ones((1, n_act)),
+                                np.array([actuation.total]), none,
+                                float(actuation.total * column_sum.max()),
+                                float(actuation.total * column_sum.min()))
+    if isinstance(actuation, TensionBounds):
+        return _bounds_blocks(actuation, names, column_sum)
+    raise ProblemDefinitionError(f"unknown actuation mode {actuation!r}")
+
+
+def _bounds_blocks(actuation: TensionBounds, names: tuple[str, ...],
+                   column_sum: FloatArray) -> ActuationBlocks:
+    lower = resolve_forces(actuation.lower, names, default=0.0, what="lower tension bounds")
+    upper = resolve_forces(actuation.upper, names, default=np.inf, what="upper tension bounds")
+    if not np.all(np.isfinite(lower)):
+        raise ProblemDefinitionError("lower tension bounds must be finite")
+    crossed = [n for n, lo, hi in zip(names, lower, upper, strict=True) if lo > hi]
+    if crossed:
+        raise ProblemDefinitionError(f"tension bounds: lower > upper for {crossed}")
+    finite = np.flatnonzero(np.isfinite(upper))
+    rows = np.zeros((finite.size, len(names)))
+    rows[np.arange(finite.size), finite] = 1.0
+    reach = np.where(np.isfinite(upper), upper, lower)
+    return ActuationBlocks("bounds", len(names), lower, rows, upper[finite] - lower[finite],
+                            finite.astype(np.intp), float(column_sum @ reach),
+                            float(column_sum @ lower))

@@ -10,6 +10,7 @@ from underact.analysis.problem import (
     DEFAULT_FRICTION_EDGES,
     EquilibriumProblem,
     build_equilibrium_problem,
+    build_equilibrium_problems,
 )
 from underact.analysis.result import EquilibriumResult, Verdict, build_result
 from underact.exceptions import SolverError
@@ -102,15 +103,23 @@ def analyze_grasps(
     tolerances: Tolerances = DEFAULT_TOLERANCES,
     on_failure: OnFailure = "record",
     progress: Callable[[EquilibriumResult], None] | None = None,
+    chunk_size: int = 256,
 ) -> list[EquilibriumResult]:
-    """Analyse many grasps with one backend instance; failures recorded by default."""
+    """Analyse many grasps of one hand.
+
+    The contact algebra is vectorised per chunk of ``chunk_size`` grasps, one backend instance
+    serves all, and solver failures are recorded as ``indeterminate`` by default.
+    """
     solver = make_backend(backend, tolerances=tolerances)
-    results = []
-    for grasp in grasps:
-        result = analyze_grasp(hand, grasp, actuation=actuation, backend=solver,
-                               friction_edges=friction_edges, tolerances=tolerances,
-                               on_failure=on_failure)
-        results.append(result)
-        if progress is not None:
-            progress(result)
+    results: list[EquilibriumResult] = []
+    pending = list(grasps)
+    for start in range(0, len(pending), chunk_size):
+        problems = build_equilibrium_problems(
+            hand, pending[start:start + chunk_size], actuation=actuation,
+            friction_edges=friction_edges, tolerances=tolerances)
+        for problem in problems:
+            result = solve_equilibrium_problem(problem, backend=solver, on_failure=on_failure)
+            results.append(result)
+            if progress is not None:
+                progress(result)
     return results

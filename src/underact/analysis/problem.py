@@ -28,31 +28,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
-from underact.analysis.actuation import (
-    ActuationMode,
-    GivenTension,
-    TensionBounds,
-    TotalTension,
-    resolve_forces,
-)
+from underact.analysis.actuation import ActuationBlocks, ActuationMode, build_actuation_blocks
 from underact.exceptions import ProblemDefinitionError
-from underact.mechanics import (
-    build_contact_generators,
-    build_grasp_map,
-    build_hand_map,
-    compute_contact_frames,
-)
+from underact.mechanics import ContactMaps, build_contact_maps
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand, HandKinematics
 from underact.solvers.base import NonnegativeQP
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 from underact.typed import BoolArray, FloatArray, IntArray
 
-__all__ = ["EquilibriumProblem", "VariableLayout", "build_equilibrium_problem",
-           "assemble_equilibrium_problem"]
+__all__ = ["EquilibriumProblem", "VariableLayout", "assemble_equilibrium_problem",
+           "build_equilibrium_problem", "build_equilibrium_problems"]
 
 DEFAULT_FRICTION_EDGES = 8
 
@@ -131,7 +121,7 @@ class EquilibriumProblem:
 
     @property
     def num_joints(self) -> int:
-        """nv."""
+        """Nv."""
         return int(self.joint_row_length.shape[0])
 
 
@@ -152,27 +142,74 @@ def build_equilibrium_problem(
     ProblemDefinitionError
         Inconsistent actuation (bounds, zero actuation) or bad contacts.
     """
+    return build_equilibrium_problems(hand, [grasp], actuation=actuation,
+                                      friction_edges=friction_edges, tolerances=tolerances)[0]
+
+
+def build_equilibrium_problems(
+    hand: Hand,
+    grasps: Sequence[Grasp],
+    *,
+    actuation: ActuationMode,
+    friction_edges: int = DEFAULT_FRICTION_EDGES,
+    tolerances: Tolerances = DEFAULT_TOLERANCES,
+) -> list[EquilibriumProblem]:
+    """Build the QPs of many grasps of one hand; the contact algebra runs once for all.
+
+    Raises
+    ------
+    ModelError
+        Unknown joint, body or actuator names.
+    ProblemDefinitionError
+        Inconsistent actuation (bounds, zero actuation) or bad contacts.
+    """
+    if not grasps:
+        return []
+    kinematics = [_grasp_kinematics(hand, g, tolerances) for g in grasps]
+    contacts = [c for g in grasps for c in g.contacts]
+    counts = np.array([len(g.contacts) for g in grasps])
+    centers = np.repeat(np.array([g.object.center_of_mass for g in grasps]), counts, axis=0)
+    maps = build_contact_maps(
+        normals=np.array([c.normal for c in contacts]),
+        points=np.array([c.point for c in contacts]),
+        mu=np.array([c.mu for c in contacts]),
+        torsional_mu=np.array([c.torsional_mu for c in contacts]),
+        jacobians=np.concatenate([k.contact_jacobians for k in kinematics]),
+        object_centers=centers, rhos=np.repeat([g.object.rho for g in grasps], counts),
+        num_edges=friction_edges)
+    blocks = build_actuation_blocks(actuation, hand.actuator_names, hand.actuation.tendon_ratio)
+    context = _HandContext.of(hand, tolerances)
+    contact_bounds = np.concatenate(([0], np.cumsum(counts)))
+    generator_bounds = np.searchsorted(maps.contact_index, contact_bounds)
+    return [
+        _problem_from_maps(grasp, kin, maps, slice(c0, c1), slice(g0, g1), blocks, context)
+        for grasp, kin, (c0, c1), (g0, g1) in zip(
+            grasps, kinematics, pairwise(contact_bounds), pairwise(generator_bounds),
+            strict=True)
+    ]
+
+
+def _grasp_kinematics(hand: Hand, grasp: Grasp, tolerances: Tolerances) -> HandKinematics:
     q = hand.joint_vector(grasp.joint_values, what=f"grasp {grasp.id!r}")
-    kinematics = hand.compute_kinematics(
+    return hand.compute_kinematics(
         q, base_pose=grasp.base_pose, contact_bodies=[c.body for c in grasp.contacts],
         contact_points=grasp.contact_points, limit_tolerance=tolerances.limit_contact)
-    return assemble_equilibrium_problem(
-        grasp_id=grasp.id,
-        kinematics=kinematics,
-        contact_bodies=tuple(c.body for c in grasp.contacts),
-        contact_points=grasp.contact_points,
-        contact_normals=grasp.contact_normals,
-        mu=np.array([c.mu for c in grasp.contacts]),
-        torsional_mu=np.array([c.torsional_mu for c in grasp.contacts]),
-        object_center=grasp.object.center_of_mass,
-        rho=grasp.object.rho,
-        is_slide=np.array([t == "slide" for t in hand.joint_types]),
-        tendon_ratio=hand.actuation.tendon_ratio,
-        names=(hand.joint_names, hand.tendon_names, hand.actuator_names),
-        actuation=actuation,
-        friction_edges=friction_edges,
-        tolerances=tolerances,
-    )
+
+
+@dataclass(frozen=True, slots=True)
+class _HandContext:
+    """Per-hand constants of the assembly."""
+
+    is_slide: BoolArray
+    tendon_ratio: FloatArray
+    names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+    tolerances: Tolerances
+
+    @classmethod
+    def of(cls, hand: Hand, tolerances: Tolerances) -> _HandContext:
+        return cls(np.array([t == "slide" for t in hand.joint_types]),
+                   hand.actuation.tendon_ratio,
+                   (hand.joint_names, hand.tendon_names, hand.actuator_names), tolerances)
 
 
 def assemble_equilibrium_problem(
@@ -193,64 +230,103 @@ def assemble_equilibrium_problem(
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
 ) -> EquilibriumProblem:
-    """Assemble the QP from posture quantities (no MuJoCo call; vectorised over contacts).
+    """Assemble one QP from posture quantities (no MuJoCo call), e.g. from a closing simulator.
 
     Parameters are those of :class:`EquilibriumProblem`; ``kinematics`` comes from
     :meth:`Hand.compute_kinematics`; ``names`` is (joint, tendon, actuator) names.
     """
+    k = contact_points.shape[0]
+    maps = build_contact_maps(
+        normals=contact_normals, points=contact_points, mu=mu, torsional_mu=torsional_mu,
+        jacobians=kinematics.contact_jacobians,
+        object_centers=np.broadcast_to(object_center, (k, 3)), rhos=np.full(k, float(rho)),
+        num_edges=friction_edges)
     joint_names, tendon_names, actuator_names = (tuple(n) for n in names)
-    frames = compute_contact_frames(contact_normals)
-    generators, contact_index = build_contact_generators(
-        frames, mu, torsional_mu, num_edges=friction_edges)
-    grasp_map = build_grasp_map(generators, contact_points[contact_index], object_center, rho)
-    hand_map = build_hand_map(generators, contact_index, kinematics.contact_jacobians)
-    row_length = np.where(is_slide, 1.0, rho)
-    limit_joint, limit_sign = _limit_reactions(kinematics)
+    blocks = build_actuation_blocks(actuation, actuator_names, tendon_ratio)
+    context = _HandContext(is_slide, tendon_ratio, (joint_names, tendon_names, actuator_names),
+                           tolerances)
+    part = _GraspPart(grasp_id, contact_bodies, contact_points,
+                      np.asarray(object_center, dtype=float), float(rho))
+    return _problem_from_maps(part, kinematics, maps, slice(0, k),
+                              slice(0, maps.generators.shape[0]), blocks, context)
+
+
+@dataclass(frozen=True, slots=True)
+class _GraspPart:
+    """The grasp fields the assembly reads (a Grasp or the same from raw arrays)."""
+
+    id: str
+    bodies: tuple[str, ...]
+    contact_points: FloatArray
+    center_of_mass: FloatArray
+    rho: float
+
+
+def _problem_from_maps(grasp: Grasp | _GraspPart, kinematics: HandKinematics,
+                       maps: ContactMaps, contacts: slice, columns: slice,
+                       blocks: ActuationBlocks, context: _HandContext) -> EquilibriumProblem:
+    """One grasp's QP from its slice of the stacked contact maps (module docstring)."""
+    if isinstance(grasp, Grasp):
+        grasp = _GraspPart(grasp.id, tuple(c.body for c in grasp.contacts),
+                           grasp.contact_points, grasp.object.center_of_mass, grasp.object.rho)
     spring = kinematics.spring_torque
-    tendon_torque_map = kinematics.tendon_jacobian.T @ tendon_ratio  # (nv, n_actuator) [m]
-    blocks = _actuation_blocks(actuation, actuator_names, tendon_ratio)
-    scale = blocks.tension_scale + float(np.sum(np.abs(spring) / row_length))
+    row_length = np.where(context.is_slide, 1.0, grasp.rho)
     if not blocks.tension_floor > 0 and not np.any(spring):
         raise ProblemDefinitionError(
-            f"grasp {grasp_id!r}: the actuation admits the trivial all-zero solution (no tendon "
+            f"grasp {grasp.id!r}: the actuation admits the trivial all-zero solution (no tendon "
             "force is required and the springs are at rest); give a tension, a total tension "
             "or a positive lower bound")
-    n_beta, n_act, n_lim = generators.shape[0], blocks.num_free, limit_joint.shape[0]
-    n_slack = blocks.slack_rows.shape[0]
-    layout = VariableLayout(
-        beta=slice(0, n_beta), actuator=slice(n_beta, n_beta + n_act),
-        limit=slice(n_beta + n_act, n_beta + n_act + n_lim),
-        slack=slice(n_beta + n_act + n_lim, n_beta + n_act + n_lim + n_slack))
-    n = layout.slack.stop
-    nv = spring.shape[0]
-    joint_rows = np.zeros((nv, n))
-    joint_rows[:, layout.beta] = hand_map
-    if n_act:
-        joint_rows[:, layout.actuator] = tendon_torque_map
-    joint_rows[limit_joint, layout.limit.start + np.arange(n_lim)] = -limit_sign
-    joint_rhs = spring - tendon_torque_map @ blocks.offset
-    joint_scale = 1.0 / (row_length * scale)
-    extra_rows = np.zeros((blocks.extra_rhs.shape[0], n))
-    extra_rows[:, layout.actuator] = blocks.extra_actuator
-    extra_rows[np.arange(n_slack) + blocks.extra_rhs.shape[0] - n_slack,
-               layout.slack.start + np.arange(n_slack)] = 1.0
-    objective = np.zeros((6, n))
-    objective[:, layout.beta] = grasp_map / scale
+    scale = blocks.tension_scale + float(np.sum(np.abs(spring) / row_length))
+    limit_joint, limit_sign = _limit_reactions(kinematics)
+    layout = _layout(columns.stop - columns.start, blocks, limit_joint.shape[0])
+    tendon_torque_map = kinematics.tendon_jacobian.T @ context.tendon_ratio  # (nv, n_act) [m]
+    equality = np.zeros((spring.shape[0] + blocks.extra_rhs.shape[0], layout.slack.stop))
+    _fill_equality(equality, maps.hand_map[:, columns], tendon_torque_map, limit_joint,
+                   limit_sign, blocks, layout)
+    rhs = np.concatenate((spring - tendon_torque_map @ blocks.offset, blocks.extra_rhs))
+    row_scale = np.concatenate((1.0 / (row_length * scale),
+                                np.full(blocks.extra_rhs.shape[0], 1.0 / scale)))
+    objective = np.zeros((6, layout.slack.stop))
+    objective[:, layout.beta] = maps.grasp_map[:, columns] * (1.0 / scale)
+    tolerances = context.tolerances
     qp = NonnegativeQP(
-        objective_matrix=objective,
-        equality_matrix=np.vstack((joint_rows * joint_scale[:, None], extra_rows / scale)),
-        equality_rhs=np.concatenate((joint_rhs * joint_scale, blocks.extra_rhs / scale)),
-        feasibility_tol=tolerances.feasibility_rel,
-        certificate_bound=tolerances.certificate_force_ratio * scale,
-    )
+        objective_matrix=objective, equality_matrix=equality * row_scale[:, None],
+        equality_rhs=rhs * row_scale, feasibility_tol=tolerances.feasibility_rel,
+        certificate_bound=tolerances.certificate_force_ratio * scale)
+    joint_names, tendon_names, actuator_names = context.names
     return EquilibriumProblem(
-        grasp_id=grasp_id, qp=qp, mode=blocks.mode, actuation_scale=scale,
+        grasp_id=grasp.id, qp=qp, mode=blocks.mode, actuation_scale=scale,
         joint_row_length=row_length, layout=layout, actuator_offset=blocks.offset,
-        tendon_ratio=tendon_ratio, limit_joint=limit_joint, limit_sign=limit_sign,
-        generators=generators, contact_index=contact_index, contact_points=contact_points,
-        contact_normals=frames[:, :, 0], object_center=np.asarray(object_center, dtype=float),
-        rho=float(rho), contact_bodies=contact_bodies, joint_names=joint_names,
-        tendon_names=tendon_names, actuator_names=actuator_names, tolerances=tolerances)
+        tendon_ratio=context.tendon_ratio, limit_joint=limit_joint, limit_sign=limit_sign,
+        generators=maps.generators[columns],
+        contact_index=maps.contact_index[columns] - contacts.start,
+        contact_points=grasp.contact_points, contact_normals=maps.normals[contacts],
+        object_center=np.asarray(grasp.center_of_mass, dtype=float), rho=float(grasp.rho),
+        contact_bodies=grasp.bodies, joint_names=joint_names, tendon_names=tendon_names,
+        actuator_names=actuator_names, tolerances=tolerances)
+
+
+def _layout(n_beta: int, blocks: ActuationBlocks, n_limit: int) -> VariableLayout:
+    a = n_beta + blocks.num_free
+    lim = a + n_limit
+    return VariableLayout(beta=slice(0, n_beta), actuator=slice(n_beta, a),
+                          limit=slice(a, lim), slack=slice(lim, lim + blocks.slack_rows.shape[0]))
+
+
+def _fill_equality(equality: FloatArray, hand_map: FloatArray, tendon_torque_map: FloatArray,
+                   limit_joint: IntArray, limit_sign: FloatArray, blocks: ActuationBlocks,
+                   layout: VariableLayout) -> None:
+    """Unscaled rows: joint equilibrium (nv), then normalisation / upper-bound rows."""
+    nv = hand_map.shape[0]
+    equality[:nv, layout.beta] = hand_map
+    if blocks.num_free:
+        equality[:nv, layout.actuator] = tendon_torque_map
+        equality[nv:, layout.actuator] = blocks.extra_actuator
+    equality[limit_joint, layout.limit.start + np.arange(limit_joint.shape[0])] = -limit_sign
+    n_slack = blocks.slack_rows.shape[0]
+    if n_slack:
+        rows = equality.shape[0] - n_slack + np.arange(n_slack)
+        equality[rows, layout.slack.start + np.arange(n_slack)] = 1.0
 
 
 def _limit_reactions(kinematics: HandKinematics) -> tuple[IntArray, FloatArray]:
@@ -259,57 +335,3 @@ def _limit_reactions(kinematics: HandKinematics) -> tuple[IntArray, FloatArray]:
     joints = np.concatenate((lower, upper)).astype(np.intp)
     signs = np.concatenate((np.ones(lower.size), -np.ones(upper.size)))
     return joints, signs
-
-
-@dataclass(frozen=True, slots=True)
-class _ActuationBlocks:
-    mode: str
-    num_free: int
-    offset: FloatArray  # (n_actuator,) a_0 [N]
-    extra_actuator: FloatArray  # (r, n_free) coefficients of a' in the extra rows
-    extra_rhs: FloatArray  # (r,) [N]
-    slack_rows: IntArray  # actuators with a finite upper bound (last rows of the extra block)
-    tension_scale: float  # [N]
-    tension_floor: float  # [N] least total tension any admissible actuation applies
-
-
-def _actuation_blocks(actuation: ActuationMode, names: tuple[str, ...],
-                      ratio: FloatArray) -> _ActuationBlocks:
-    n_act = len(names)
-    column_sum = ratio.sum(axis=0) if n_act else np.zeros(0)
-    none = np.zeros(0, dtype=np.intp)
-    if isinstance(actuation, GivenTension):
-        forces = resolve_forces(actuation.forces, names, default=0.0, what="given tension")
-        if not np.all(np.isfinite(forces)):
-            raise ProblemDefinitionError("given tensions must be finite")
-        tension = float(column_sum @ forces)
-        return _ActuationBlocks("given", 0, forces, np.zeros((0, 0)), np.zeros(0), none,
-                                tension, tension)
-    if n_act == 0:
-        raise ProblemDefinitionError("the hand has no actuators, so its forces cannot be free")
-    if isinstance(actuation, TotalTension):
-        return _ActuationBlocks("total", n_act, np.zeros(n_act), np.ones((1, n_act)),
-                                np.array([actuation.total]), none,
-                                float(actuation.total * column_sum.max()),
-                                float(actuation.total * column_sum.min()))
-    if isinstance(actuation, TensionBounds):
-        return _bounds_blocks(actuation, names, column_sum)
-    raise ProblemDefinitionError(f"unknown actuation mode {actuation!r}")
-
-
-def _bounds_blocks(actuation: TensionBounds, names: tuple[str, ...],
-                   column_sum: FloatArray) -> _ActuationBlocks:
-    lower = resolve_forces(actuation.lower, names, default=0.0, what="lower tension bounds")
-    upper = resolve_forces(actuation.upper, names, default=np.inf, what="upper tension bounds")
-    if not np.all(np.isfinite(lower)):
-        raise ProblemDefinitionError("lower tension bounds must be finite")
-    crossed = [n for n, lo, hi in zip(names, lower, upper, strict=True) if lo > hi]
-    if crossed:
-        raise ProblemDefinitionError(f"tension bounds: lower > upper for {crossed}")
-    finite = np.flatnonzero(np.isfinite(upper))
-    rows = np.zeros((finite.size, len(names)))
-    rows[np.arange(finite.size), finite] = 1.0
-    reach = np.where(np.isfinite(upper), upper, lower)
-    return _ActuationBlocks("bounds", len(names), lower, rows, upper[finite] - lower[finite],
-                            finite.astype(np.intp), float(column_sum @ reach),
-                            float(column_sum @ lower))

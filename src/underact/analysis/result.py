@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from underact.analysis.problem import EquilibriumProblem
+from underact.mechanics.vec import cross
 from underact.solvers.base import (
     QPSolution,
     SolverReport,
@@ -264,20 +265,18 @@ def _assemble(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdic
               x: FloatArray, margin: float, bound: float) -> EquilibriumResult:
     layout = problem.layout
     beta = x[layout.beta]
-    k = problem.contact_points.shape[0]
-    wrenches = np.zeros((k, 6))
-    np.add.at(wrenches, problem.contact_index, beta[:, None] * problem.generators)
+    starts = np.searchsorted(problem.contact_index, np.arange(problem.contact_points.shape[0]))
+    wrenches = np.add.reduceat(beta[:, None] * problem.generators, starts, axis=0)
     forces, moments = wrenches[:, :3], wrenches[:, 3:]
     normals = problem.contact_normals
     normal_forces = np.einsum("ki,ki->k", forces, normals)
-    actuators = problem.actuator_offset.copy()
-    if layout.actuator.stop > layout.actuator.start:
-        actuators = actuators + x[layout.actuator]
-    limits = np.zeros(problem.num_joints)
-    np.add.at(limits, problem.limit_joint, problem.limit_sign * x[layout.limit])
-    arm = problem.contact_points - problem.object_center
+    actuators = problem.actuator_offset + x[layout.actuator] if problem.mode != "given" else \
+        problem.actuator_offset.copy()
+    limits = np.bincount(problem.limit_joint, weights=problem.limit_sign * x[layout.limit],
+                         minlength=problem.num_joints).astype(float)
     residual_force = forces.sum(axis=0)
-    residual_torque = (np.cross(arm, forces) + moments).sum(axis=0)
+    residual_torque = (cross(problem.contact_points - problem.object_center, forces)
+                       + moments).sum(axis=0)
     wrench_norm = float(np.sqrt(residual_force @ residual_force
                                 + (residual_torque @ residual_torque) / problem.rho**2))
     return EquilibriumResult(

@@ -90,9 +90,9 @@ def demo(
 ) -> None:
     """Write the built-in planar gripper and its grasps to OUT, then analyse them."""
     def run() -> int:
-        from underact.model.demo import DEMO_TENSION_N, demo_grasps, demo_hand_xml
         from underact.analysis.actuation import GivenTension
         from underact.atomic import write_text_atomic
+        from underact.model.demo import DEMO_TENSION_N, demo_grasps, demo_hand_xml
         from underact.model.grasp_file import save_grasps
 
         _make_folder(out)
@@ -143,8 +143,8 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
                    fail_on_unstable: bool) -> int:
     from underact.analysis.equilibrium import analyze_grasps
     from underact.analysis.result import Verdict
-    from underact.cli.render import progress_bar, render_results
     from underact.atomic import write_json_atomic
+    from underact.cli.render import progress_bar, render_results
     from underact.model.grasp_file import load_grasps
     from underact.model.hand import Hand
 

@@ -19,7 +19,7 @@ __all__ = ["build_grasp_map", "build_hand_map"]
 
 
 def build_grasp_map(generators: FloatArray, generator_points: FloatArray,
-                    object_center: FloatArray, rho: float) -> FloatArray:
+                    object_center: FloatArray, rho: float | FloatArray) -> FloatArray:
     """Object-wrench rows of the generators.
 
     Parameters
@@ -29,9 +29,9 @@ def build_grasp_map(generators: FloatArray, generator_points: FloatArray,
     generator_points
         (g, 3) float, [m], world: contact point of each generator.
     object_center
-        (3,) float, [m], world: object reference point (centre of mass).
+        (3,) or (g, 3) float, [m], world: object reference point (centre of mass).
     rho
-        [m], characteristic length dividing the torque rows.
+        [m], scalar or (g,): characteristic length dividing the torque rows.
 
     Returns
     -------
@@ -61,4 +61,4 @@ def build_hand_map(generators: FloatArray, contact_index: IntArray,
     hand_map
         (nv, g) float, [N·m | N per unit β].
     """
-    return np.einsum("grv,gr->vg", contact_jacobians[contact_index], generators)
+    return np.asarray(np.einsum("grv,gr->vg", contact_jacobians[contact_index], generators))

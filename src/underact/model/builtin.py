@@ -13,11 +13,11 @@ Tendon models
 ``"spatial"``
     One MuJoCo spatial tendon per finger through routing sites on the palmar side: for joint j a
     site at ``(−s, 0, −h_j)`` before the joint (in the proximal link) and ``(s, 0, −h_j)`` after it
-    (in the distal link), ``s = site_spacing``, ``h_j = moment_arms[j]``. The segment crossing joint j
-    has moment arm ``s·sin(q_j/2) + h_j·cos(q_j/2)`` (the routing-point model of the paper's Fig 1),
-    equal to the pulley model's ``r_j = h_j`` at ``q_j = 0``. The route is valid while the two
-    sites have not crossed, ``q_j < 2·atan(s/h_j)`` (the tendon length ``2(s cos(q/2) − h sin(q/2))``
-    stays positive).
+    (in the distal link), ``s = site_spacing``, ``h_j = moment_arms[j]``. The segment crossing
+    joint j has moment arm ``s·sin(q_j/2) + h_j·cos(q_j/2)`` (the routing-point model of the
+    paper's Fig 1), equal to the pulley model's ``r_j = h_j`` at ``q_j = 0``. The route is valid
+    while the two sites have not crossed, ``q_j < 2·atan(s/h_j)`` (the tendon length
+    ``2(s cos(q/2) − h sin(q/2))`` stays positive).
 
 Coactuation: with ``coactuation`` given, one actuator named ``"hand"`` pulls all finger tendons with
 those ratios (a pulley tree), declared as ``<custom><text name="underact:coactuation:hand">``.
@@ -217,7 +217,7 @@ def planar_hand_xml(
     return "\n".join(lines) + "\n"
 
 
-def finger_link_frames(finger: FingerSpec, joint_values: Sequence[float]) -> tuple[
+def finger_link_frames(finger: FingerSpec, joint_values: Sequence[float] | FloatArray) -> tuple[
         FloatArray, FloatArray]:
     """Closed-form planar kinematics of a finger, in the finger frame's x–z plane.
 

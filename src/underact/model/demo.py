@@ -59,8 +59,11 @@ def _finger_contact(finger: FingerSpec, q: FloatArray, link: int, distance: floa
 
 
 def demo_grasps() -> list[Grasp]:
-    """Three grasps: an enveloping grasp with a palm contact, a fingertip pinch, and a
-    proximal-only grasp that the tendon cannot hold."""
+    """The demo grasps, one per verdict at the demo tension.
+
+    An enveloping grasp with a palm contact (stable), a fingertip pinch (unbalanced) and a
+    proximal-only grasp whose distal joints keep closing (slip).
+    """
     left, right = demo_fingers()
     grasps = []
     for grasp_id, q, links, mu, palm in (
@@ -72,8 +75,8 @@ def demo_grasps() -> list[Grasp]:
         contacts = [_finger_contact(f, q_vec, link, s, mu) for f in (left, right)
                     for link, s in links]
         if palm:
-            contacts.append(Contact(body="palm", point=(0.0, 0.0, -0.005),
-                                    normal=(0.0, 0.0, -1.0), mu=mu))
+            contacts.append(Contact(body="palm", point=np.array([0.0, 0.0, -0.005]),
+                                    normal=np.array([0.0, 0.0, -1.0]), mu=mu))
         points = np.array([c.point for c in contacts])
         center = np.array([0.0, 0.0, points[:, 2].mean()])
         rho = float(np.max(np.linalg.norm(points - center, axis=1)))

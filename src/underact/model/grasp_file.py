@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
 from underact.atomic import write_json_atomic
 from underact.exceptions import GraspFileError, InputError, format_choices
 from underact.model.grasp import Contact, ContactType, Grasp, GraspObject
@@ -140,7 +142,8 @@ def _parse_contact(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Cont
     if kind not in {t.value for t in ContactType}:
         raise where.at("type").error(f"must be 'point' or 'soft', got {kind!r}")
     torsional = float(_get(merged, "torsional_mu", where, (int, float), 0.0))
-    return _guarded(where, lambda: Contact(body=body, point=point, normal=normal, mu=mu,
+    return _guarded(where, lambda: Contact(body=body, point=np.array(point),
+                                           normal=np.array(normal), mu=mu,
                                            type=ContactType(kind), torsional_mu=torsional))
 
 
@@ -161,7 +164,8 @@ def _parse_grasp(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Grasp:
                       obj_where.at("center_of_mass"))
     rho = float(_get(obj, "rho", obj_where, (int, float)))
     name = _get(obj, "name", obj_where, str, "object")
-    grasp_object = _guarded(obj_where, lambda: GraspObject(name=name, center_of_mass=center,
+    grasp_object = _guarded(obj_where, lambda: GraspObject(name=name,
+                                                           center_of_mass=np.array(center),
                                                            rho=rho))
     pose_raw = _get(raw, "base_pose", where, dict, {})
     pose_where = where.at("base_pose")
@@ -170,7 +174,7 @@ def _parse_grasp(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Grasp:
                         pose_where.at("position"))
     quaternion = _numbers(_get(pose_raw, "quaternion", pose_where, list, [1.0, 0.0, 0.0, 0.0]),
                           4, pose_where.at("quaternion"))
-    pose = _guarded(pose_where, lambda: Pose(position, quaternion))
+    pose = _guarded(pose_where, lambda: Pose(np.array(position), np.array(quaternion)))
     contacts_raw = _get(raw, "contacts", where, list)
     if not contacts_raw:
         raise where.at("contacts").error("must list at least one contact")

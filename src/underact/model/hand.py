@@ -43,7 +43,8 @@ __all__ = ["Actuation", "Hand", "HandKinematics", "JointType"]
 
 COACTUATION_PREFIX = "underact:coactuation:"
 JointType = str  # "hinge" | "slide"
-_JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
+_JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
+                int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -124,6 +125,11 @@ class Hand:
                                   for t in range(model.ntendon))
         self.actuation = self._build_actuation()
         self._warn_ignored_tendon_physics()
+        self._body_ids = {name: index + 1 for index, name in enumerate(self.body_names)}
+        self._ranges = _read_only(self._joint_ranges())
+        self._stiffness = _read_only(np.array(model.jnt_stiffness, dtype=float))
+        self._rest = _read_only(np.array(model.qpos_spring, dtype=float))
+        self._tendon_pattern = self._sparse_tendon_pattern()
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -263,23 +269,26 @@ class Hand:
         """Number of generalised coordinates (joints)."""
         return int(self._model.nv)
 
-    @property
-    def joint_ranges(self) -> FloatArray:
-        """(nv, 2) float, [rad | m]: (lower, upper); ±inf where the joint is not limited."""
+    def _joint_ranges(self) -> FloatArray:
         ranges = np.array(self._model.jnt_range, dtype=float)
         unlimited = ~np.asarray(self._model.jnt_limited, dtype=bool)
         ranges[unlimited] = (-np.inf, np.inf)
         return ranges
 
     @property
+    def joint_ranges(self) -> FloatArray:
+        """(nv, 2) float, [rad | m], read-only: (lower, upper); ±inf where not limited."""
+        return self._ranges
+
+    @property
     def joint_stiffness(self) -> FloatArray:
-        """(nv,) float, [N·m/rad | N/m]: joint spring stiffness K (diagonal)."""
-        return np.array(self._model.jnt_stiffness, dtype=float)
+        """(nv,) float, [N·m/rad | N/m], read-only: joint spring stiffness K (diagonal)."""
+        return self._stiffness
 
     @property
     def spring_reference(self) -> FloatArray:
-        """(nv,) float, [rad | m]: spring rest positions q_rest (``springref``)."""
-        return np.array(self._model.qpos_spring, dtype=float)
+        """(nv,) float, [rad | m], read-only: spring rest positions q_rest (``springref``)."""
+        return self._rest
 
     @property
     def actuator_names(self) -> tuple[str, ...]:
@@ -292,7 +301,8 @@ class Hand:
         return self._model
 
     # ------------------------------------------------------------------ names
-    def joint_vector(self, values: Mapping[str, float], *, what: str = "joint values") -> FloatArray:
+    def joint_vector(self, values: Mapping[str, float], *,
+                     what: str = "joint values") -> FloatArray:
         """Order a joint-name mapping into an (nv,) vector; every joint must be given.
 
         Raises
@@ -318,10 +328,11 @@ class Hand:
         ModelError
             Unknown body (the message lists the valid ones).
         """
-        if name not in self.body_names:
+        index = self._body_ids.get(name)
+        if index is None:
             raise ModelError(f"unknown body {name!r}; {self.source} has bodies "
                              f"{format_choices(self.body_names)}")
-        return self.body_names.index(name) + 1
+        return index
 
     # ------------------------------------------------------------------ kinematics
     def compute_kinematics(
@@ -363,27 +374,41 @@ class Hand:
         for k, (body, point) in enumerate(zip(body_ids, contact_points, strict=True)):
             mujoco.mj_jac(model, data, jacobians[k, :3], jacobians[k, 3:],
                           np.asarray(point, dtype=float), body)
-        ranges = self.joint_ranges
         return HandKinematics(
             joint_values=q.copy(),
             tendon_jacobian=self._dense_tendon_jacobian(),
             contact_jacobians=jacobians,
-            spring_torque=-self.joint_stiffness * (q - self.spring_reference),
-            at_lower_limit=q <= ranges[:, 0] + limit_tolerance,
-            at_upper_limit=q >= ranges[:, 1] - limit_tolerance,
+            spring_torque=-self._stiffness * (q - self._rest),
+            at_lower_limit=q <= self._ranges[:, 0] + limit_tolerance,
+            at_upper_limit=q >= self._ranges[:, 1] - limit_tolerance,
         )
 
     def _dense_tendon_jacobian(self) -> FloatArray:
         """(n_tendon, nv) from MuJoCo's sparse ``ten_J`` (rownnz/rowadr/colind on the model)."""
-        model, data = self._model, self._data
-        dense = np.zeros((model.ntendon, model.nv))
-        values = np.asarray(data.ten_J).ravel()
-        if values.size == model.ntendon * model.nv and not hasattr(model, "ten_J_rownnz"):
+        model = self._model
+        values = np.asarray(self._data.ten_J).ravel()
+        if self._tendon_pattern is None:  # MuJoCo < 3.3 stores ten_J dense
             return values.reshape(model.ntendon, model.nv).copy()
-        for row in range(model.ntendon):
-            start, count = int(model.ten_J_rowadr[row]), int(model.ten_J_rownnz[row])
-            dense[row, model.ten_J_colind[start:start + count]] = values[start:start + count]
+        rows, columns, flat = self._tendon_pattern
+        dense = np.zeros((model.ntendon, model.nv))
+        dense[rows, columns] = values[flat]
         return dense
+
+    def _sparse_tendon_pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(row, column, index into ten_J) of MuJoCo's fixed sparse tendon-Jacobian pattern."""
+        model = self._model
+        if not hasattr(model, "ten_J_rownnz"):
+            return None
+        nnz = np.asarray(model.ten_J_rownnz)
+        rows = np.repeat(np.arange(model.ntendon), nnz)
+        offsets = np.arange(rows.size) - np.repeat(np.cumsum(nnz) - nnz, nnz)
+        flat = np.repeat(np.asarray(model.ten_J_rowadr), nnz) + offsets
+        return rows, np.asarray(model.ten_J_colind)[flat], flat
+
+
+def _read_only(array: FloatArray) -> FloatArray:
+    array.setflags(write=False)
+    return array
 
 
 def _text_data(model: mujoco.MjModel, index: int) -> str:

@@ -82,8 +82,10 @@ class ClarabelBackend:
     @staticmethod
     def _infeasible(problem: NonnegativeQP, y: FloatArray,
                     common: dict[str, object]) -> QPSolution:
-        """Accept Clarabel's claim only with a verified Farkas vector: its own, else one from an
-        exact phase-1 NNLS (interior-point certificates are only approximately dual-feasible).
+        """Accept Clarabel's infeasibility claim only with a verified Farkas vector.
+
+        Its own vector is tried first, then one from an exact phase-1 NNLS (interior-point
+        certificates are only approximately dual-feasible).
         """
         if check_farkas_certificate(problem, y):
             return build_solution(problem, status=SolverStatus.INFEASIBLE,

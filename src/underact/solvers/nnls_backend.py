@@ -39,7 +39,7 @@ __all__ = ["NNLSBackend", "phase1_certificate", "polish_on_support"]
 
 
 def _nnls(matrix: FloatArray, rhs: FloatArray) -> FloatArray | None:
-    """scipy's NNLS, or None when it stopped at its iteration limit."""
+    """Scipy's NNLS, or None when it stopped at its iteration limit."""
     try:
         x, _ = nnls(matrix, rhs, maxiter=10 * matrix.shape[1] + 10)
     except RuntimeError:  # scipy raises on "Maximum number of iterations reached"
