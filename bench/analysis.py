@@ -410,6 +410,18 @@ def _full_pipeline(case: Case, backend: QPBackend) -> Callable[[Grasp], object]:
     return call
 
 
+BATCH = 50  # grasps per analyze_grasps call in the batch row
+
+
+def _batch_pipeline(case: Case) -> Callable[[Sequence[Grasp]], object]:
+    hand, actuation = case.hand, case.actuation
+
+    def call(grasps: Sequence[Grasp]) -> object:
+        return underact.analyze_grasps(hand, grasps, actuation=actuation,
+                                       friction_edges=FRICTION_EDGES, chunk_size=BATCH)
+    return call
+
+
 def _assembly_and_solve(backend: QPBackend) -> Callable[[dict[str, Any]], object]:
     def call(inputs: dict[str, Any]) -> object:
         problem = assemble_equilibrium_problem(**inputs)
@@ -430,9 +442,13 @@ def time_case(case: Case, *, seconds: float, repeats: int, backends: Sequence[st
     """Every method of the table on one case."""
     instances = {name: make_backend(name) for name in backends}
     plans: list[tuple[str, Callable[[Any], object], Sequence[Any]]] = []
+    batches = [case.grasps[i:i + BATCH] for i in range(0, len(case.grasps) - BATCH + 1, BATCH)]
     if DEFAULT_BACKEND in instances:
         plans.append((f"full pipeline ({DEFAULT_BACKEND})",
                       _full_pipeline(case, instances[DEFAULT_BACKEND]), case.grasps))
+        if batches:
+            plans.append((f"batch pipeline ({DEFAULT_BACKEND}, x{BATCH})", _batch_pipeline(case),
+                          batches))
     plans.append(("assembly only", _assembly_only, case.assembly_inputs))
     for name, instance in instances.items():
         plans.append((f"assembly + solve ({name})", _assembly_and_solve(instance),
@@ -455,8 +471,9 @@ def time_case(case: Case, *, seconds: float, repeats: int, backends: Sequence[st
         for i, (_, call, items) in enumerate(plans):
             rate, count, positions[i] = run_for(call, items, budget=seconds / repeats,
                                                 position=positions[i])
-            rates[i].append(rate)
-            calls[i] += count
+            per_call = len(items[0]) if plans[i][0].startswith("batch") else 1
+            rates[i].append(rate * per_call)
+            calls[i] += count * per_call
     return [Timing(case.spec.name, method, statistics.median(rates[i]), rates[i], calls[i])
             for i, (method, _, _) in enumerate(plans)]
 
@@ -766,7 +783,12 @@ def _speed_lines(timings: Sequence[Timing]) -> list[str]:
     method = f"assembly + solve ({DEFAULT_BACKEND})"
     rate = _rate(timings, "small", method)
     full = _rate(timings, "small", f"full pipeline ({DEFAULT_BACKEND})")
+    batch_method = f"batch pipeline ({DEFAULT_BACKEND}, x{BATCH})"
+    batch = _rate(timings, "small", batch_method)
     lines = [
+        f"{_mark(None if batch is None else batch >= TARGET_RATE_SMALL)}  small, {batch_method} "
+        f"(kinematics + assembly + solve + results): {batch or math.nan:.0f}/s >= "
+        f"{TARGET_RATE_SMALL:.0f}/s per core",
         f"{_mark(None if rate is None else rate >= TARGET_RATE_SMALL)}  small, {method}: "
         f"{rate or math.nan:.0f}/s >= {TARGET_RATE_SMALL:.0f}/s per core",
         f"{_mark(None if full is None else full >= TARGET_RATE_SMALL)}  small, full pipeline "
@@ -774,11 +796,12 @@ def _speed_lines(timings: Sequence[Timing]) -> list[str]:
         "(informative)",
     ]
     for case in dict.fromkeys(t.case for t in timings):
-        base, ours = _baseline_rate(timings, case), _rate(timings, case, method)
+        base = _baseline_rate(timings, case)
+        ours = _rate(timings, case, batch_method) or _rate(timings, case, method)
         ok = None if not base or ours is None else ours / base >= TARGET_SPEEDUP
         ratio = ours / base if base and ours else math.nan
-        lines.append(f"{_mark(ok)}  {case}, {method} vs cvxpy build + solve: {ratio:.2f}x "
-                     f">= {TARGET_SPEEDUP:.0f}x")
+        lines.append(f"{_mark(ok)}  {case}, {batch_method} vs cvxpy build + solve: "
+                     f"{ratio:.2f}x >= {TARGET_SPEEDUP:.0f}x")
     return lines
 
 

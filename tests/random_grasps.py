@@ -6,7 +6,7 @@ import numpy as np
 
 from underact import Contact, ContactType, Grasp, GraspObject, Hand, Pose
 from underact.analysis.actuation import GivenTension, TensionBounds, TotalTension
-from underact.model.builtin import FingerSpec, finger_link_frames, planar_hand_xml
+from underact.model.builtin import FingerSpec, planar_hand_xml
 
 
 def random_hand(rng: np.random.Generator, *, fingers: int, links: int,
@@ -87,8 +87,7 @@ def planted_instance(rng: np.random.Generator, *, fingers: int, links: int, extr
     springs produce exactly those torques. Returns (hand, grasp, tension per tendon [N])."""
     from dataclasses import replace
 
-    from underact.mechanics import build_contact_generators, build_hand_map
-    from underact.mechanics import compute_contact_frames
+    from underact.mechanics import build_contact_generators, build_hand_map, compute_contact_frames
 
     while True:
         probe, specs = random_hand(rng, fingers=fingers, links=links, coactuated=False)

@@ -5,9 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from underact import Verdict, analyze_grasp
-from underact.solvers import make_backend
 from tests.random_grasps import (
     planted_actuation,
     planted_instance,
@@ -15,6 +12,9 @@ from tests.random_grasps import (
     random_grasp,
     random_hand,
 )
+
+from underact import Verdict, analyze_grasp
+from underact.solvers import make_backend
 
 SHAPES = [(2, 3, True), (3, 2, False), (4, 4, True)]  # fingers, links, coactuated
 

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from underact import (
-    Contact, GivenTension, Grasp, GraspObject, Pose, TotalTension, Verdict, analyze_grasp,
+    Contact,
+    GivenTension,
+    Grasp,
+    GraspObject,
+    Pose,
+    TotalTension,
+    Verdict,
+    analyze_grasp,
     load_demo,
 )
 from underact.model.demo import _finger_contact, demo_fingers
@@ -93,8 +100,9 @@ def test_rigid_motion_of_the_whole_grasp_changes_nothing(grasp_index):
 
     moved = Grasp(
         id="moved", joint_values=grasp.joint_values, base_pose=Pose(shift, quaternion),
-        contacts=tuple(Contact(body=c.body, point=move(c.point), normal=rotate(quaternion, c.normal),
-                               mu=c.mu) for c in grasp.contacts),
+        contacts=tuple(Contact(body=c.body, point=move(c.point),
+                               normal=rotate(quaternion, c.normal), mu=c.mu)
+                       for c in grasp.contacts),
         object=GraspObject(name="o", center_of_mass=move(grasp.object.center_of_mass),
                            rho=grasp.object.rho))
     actuation = GivenTension({"hand": 20.0})

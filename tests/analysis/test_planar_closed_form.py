@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tests.conftest import make_finger, make_hand
 
 from underact import Contact, GivenTension, Grasp, GraspObject, Verdict, analyze_grasp
 from underact.model.builtin import FingerSpec, finger_link_frames
-from tests.conftest import make_finger, make_hand
 
 
 def lever_arms(finger: FingerSpec, q: np.ndarray, s: np.ndarray) -> np.ndarray:

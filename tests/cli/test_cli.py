@@ -406,3 +406,23 @@ def test_no_arguments_shows_help(runner: CliRunner) -> None:
     result = _run(runner)
     assert "Usage" in result.output
     assert result.exit_code in (0, 2)
+
+
+def test_a_grasp_file_made_for_another_hand_warns(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from underact.cli.main import app
+
+    runner = CliRunner()
+    assert runner.invoke(app, ["demo", "--out", str(tmp_path)]).exit_code == 0
+    grasps = tmp_path / "grasps.json"
+    document = json.loads(grasps.read_text())
+    document["hand"]["sha256"] = "0" * 64
+    grasps.write_text(json.dumps(document))
+    result = runner.invoke(app, ["analyze", str(tmp_path / "planar_gripper.xml"), str(grasps),
+                                 "--tendon-force", "hand=20", "--json"])
+    assert result.exit_code == 0
+    assert "another version of the hand" in result.stderr
+    json.loads(result.stdout)  # the warning does not pollute the JSON on stdout

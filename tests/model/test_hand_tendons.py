@@ -1,18 +1,19 @@
-"""Tendon moment arms and Jacobians: MuJoCo's numbers against closed forms and finite differences."""
+"""Tendon moment arms and Jacobians: MuJoCo against closed forms and finite differences."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 import pytest
-
-from underact import GivenTension, analyze_grasp
-from underact.model.pose import Pose
 from tests.analysis.test_planar_closed_form import perpendicular_grasp, random_case
 from tests.conftest import make_finger, make_hand
 
+from underact import GivenTension, analyze_grasp
+from underact.model.pose import Pose
 
-def kinematics(hand, q, bodies=(), points=np.zeros((0, 3)), pose=None):
+
+def kinematics(hand, q, bodies=(), points=None, pose=None):
+    points = np.zeros((0, 3)) if points is None else points
     return hand.compute_kinematics(np.asarray(q, dtype=float), base_pose=pose or Pose(),
                                    contact_bodies=list(bodies), contact_points=points,
                                    limit_tolerance=1e-9)
@@ -130,3 +131,23 @@ def test_coactuation_distributes_one_actuator_over_tendons():
     solo = make_hand([left, right])
     assert solo.actuator_names == ("a_flexor", "b_flexor")
     np.testing.assert_allclose(solo.actuation.tendon_ratio, np.eye(2))
+
+
+def test_hands_pickle_from_string_and_from_file(tmp_path, monkeypatch):
+    import pickle
+
+    from underact.model.builtin import planar_hand_xml
+
+    finger = make_finger(2)
+    from_string = make_hand([finger])
+    path = tmp_path / "hand.xml"
+    path.write_text(planar_hand_xml([finger]))
+    monkeypatch.chdir(tmp_path)
+    from underact import Hand
+
+    from_file = Hand.from_file("hand.xml")
+    monkeypatch.chdir("/")
+    for hand in (from_string, from_file):
+        clone = pickle.loads(pickle.dumps(hand))
+        assert clone.joint_names == hand.joint_names
+        np.testing.assert_array_equal(clone.joint_stiffness, hand.joint_stiffness)

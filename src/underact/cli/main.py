@@ -150,6 +150,7 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
 
     grasp_set = load_grasps(grasps_file)
     hand_model = Hand.from_file(hand_file)
+    _warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
     with progress_bar(len(grasp_set), "analysing grasps") as advance:
         results = analyze_grasps(hand_model, grasp_set.grasps, actuation=actuation,
                                  backend=backend, friction_edges=friction_edges,
@@ -181,6 +182,16 @@ def _guard(run: Any) -> None:
         raise typer.Exit(EXIT_ERROR) from None
     if code:
         raise typer.Exit(code)
+
+
+def _warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path) -> None:
+    from underact.model.grasp_file import sha256_file
+
+    if recorded is not None and recorded != sha256_file(hand_file):
+        Console(stderr=True).print(
+            f"[yellow]warning:[/] {grasps_file} records hand sha256 {recorded[:12]}…, but "
+            f"{hand_file} has {sha256_file(hand_file)[:12]}…: the grasps were made for another "
+            "version of the hand", highlight=False)
 
 
 def _make_folder(folder: Path) -> None:

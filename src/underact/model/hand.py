@@ -113,6 +113,7 @@ class Hand:
         self._data = mujoco.MjData(model)
         self.source = source
         self._xml = xml
+        self._path: Path | None = None
         self._check_joints()
         self.base_body = self._find_base()
         self._base_id = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.base_body))
@@ -148,7 +149,9 @@ class Hand:
             model = mujoco.MjModel.from_xml_path(str(path))
         except ValueError as err:
             raise ModelError(f"{path}: MuJoCo could not compile the hand: {err}") from err
-        return cls(model, source=str(path))
+        hand = cls(model, source=str(path))
+        hand._path = path.resolve()
+        return hand
 
     @classmethod
     def from_xml_string(cls, xml: str, *, source: str = "<string>") -> Hand:
@@ -168,7 +171,7 @@ class Hand:
     def __reduce__(self) -> tuple[object, tuple[str, ...]]:
         if self._xml is not None:
             return (_hand_from_xml, (self._xml, self.source))
-        return (Hand.from_file, (self.source,))
+        return (Hand.from_file, (str(self._path or self.source),))
 
     # ------------------------------------------------------------------ validation
     def _check_joints(self) -> None:
@@ -297,7 +300,11 @@ class Hand:
 
     @property
     def mj_model(self) -> mujoco.MjModel:
-        """The underlying MuJoCo model (read it, do not modify it)."""
+        """The underlying MuJoCo model.
+
+        Read it, do not modify it; note that :meth:`compute_kinematics` writes the grasp's base
+        pose into the base body's ``body_pos``/``body_quat`` (and leaves it there).
+        """
         return self._model
 
     # ------------------------------------------------------------------ names

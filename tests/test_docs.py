@@ -1,0 +1,28 @@
+"""Code in the README and in docstrings runs as written."""
+
+from __future__ import annotations
+
+import doctest
+import re
+from pathlib import Path
+
+import pytest
+
+import underact.analysis.equilibrium
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def python_blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(encoding="utf-8"), flags=re.S)
+
+
+@pytest.mark.parametrize("index", range(len(python_blocks(ROOT / "README.md"))))
+def test_readme_python_blocks_run(index):
+    exec(compile(python_blocks(ROOT / "README.md")[index], f"README.md block {index}", "exec"),
+         {})
+
+
+def test_docstring_examples_run():
+    failures, tried = doctest.testmod(underact.analysis.equilibrium, optionflags=doctest.ELLIPSIS)
+    assert tried > 0 and failures == 0
