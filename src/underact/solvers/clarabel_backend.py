@@ -75,6 +75,13 @@ class ClarabelBackend:
                                   **common)  # type: ignore[arg-type]
         if raw in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
             return self._infeasible(problem, -z[:q], common)
+        from underact.solvers.nnls_backend import phase1_certificate
+
+        certificate = phase1_certificate(problem)  # a stalled solve may still be decidable
+        if certificate is not None:
+            return build_solution(problem, status=SolverStatus.INFEASIBLE, certificate=certificate,
+                                  message="Clarabel stopped; infeasibility certified by phase-1 "
+                                  "NNLS", **common)  # type: ignore[arg-type]
         status = (SolverStatus.ITERATION_LIMIT if raw in _ITERATION_LIMIT
                   else SolverStatus.NUMERICAL_ERROR)
         return build_solution(problem, status=status, **common)  # type: ignore[arg-type]
