@@ -48,7 +48,17 @@ JsonOption = Annotated[bool, typer.Option(
     "--json", help="Print one JSON document (docs/analysis-json.md) instead of tables.")]
 
 
-@app.command()
+_ANALYZE_EPILOG = (
+    "Actuation, choose one: --tendon-force hand=20 asks 'does 20 N hold every grasp?'; "
+    "--total-tension 20 asks 'which forces summing to 20 N balance it best?'; "
+    "--tension-bounds hand=5:30 the same within bounds. Verdicts: stable (balanced), "
+    "unbalanced (legal forces, residual wrench), slip (certified: no legal forces can meet "
+    "joint equilibrium). Exit codes: 0 ran, 1 error, 2 usage, 3 --fail-on-unstable tripped. "
+    "JSON schema: docs/analysis-json.md; grasp file: docs/grasp-file.md."
+)
+
+
+@app.command(epilog=_ANALYZE_EPILOG)
 def analyze(
     hand_file: Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")],
     grasps_file: Annotated[Path, typer.Argument(metavar="GRASPS.json",
