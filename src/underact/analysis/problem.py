@@ -329,7 +329,14 @@ def _fill_equality(equality: FloatArray, hand_map: FloatArray, tendon_torque_map
         equality[rows, layout.slack.start + np.arange(n_slack)] = 1.0
 
 
+_NO_LIMITS = (np.zeros(0, dtype=np.intp), np.zeros(0))
+for _empty in _NO_LIMITS:
+    _empty.setflags(write=False)
+
+
 def _limit_reactions(kinematics: HandKinematics) -> tuple[IntArray, FloatArray]:
+    if not (kinematics.at_lower_limit.any() or kinematics.at_upper_limit.any()):
+        return _NO_LIMITS
     lower = np.flatnonzero(kinematics.at_lower_limit)
     upper = np.flatnonzero(kinematics.at_upper_limit)
     joints = np.concatenate((lower, upper)).astype(np.intp)
