@@ -6,6 +6,7 @@ import os
 import pathlib
 import pickle
 import sys
+import tempfile
 
 HERE = pathlib.Path(__file__).resolve().parent
 BENCH = HERE.parent / "analysis.py"
@@ -22,7 +23,7 @@ def _bench():
 def load_cases(num_small: int = 200, num_large: int = 100, seed: int = 20261213,
                cache: bool = True):
     """{'small': [NonnegativeQP...], 'large': [...]}, built exactly as bench/analysis.py does."""
-    path = HERE / f".cases_{num_small}_{num_large}_{seed}.pkl"
+    path = pathlib.Path(tempfile.gettempdir()) / f"underact_proto_cases_{num_small}_{num_large}_{seed}.pkl"
     if cache and path.exists():
         with open(path, "rb") as handle:
             return pickle.load(handle)
