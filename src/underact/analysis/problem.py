@@ -1,8 +1,10 @@
 r"""The quasistatic equilibrium problem of one grasp (paper eq 3–8), as an inspectable object.
 
-Variables ``x = [β; a'; λ; s] ≥ 0``: contact amplitudes β (one per cone generator), free actuator
-forces a' [N] (modes with unknown forces), joint-limit reactions λ [N·m | N] and upper-bound slacks
-s [N]. The problem is
+Variables ``x = [a'; s; β; λ] ≥ 0``: free actuator forces a' [N] (modes with unknown forces),
+upper-bound slacks s [N], the contact amplitudes β (one per cone generator) and the reactions λ
+[N·m | N] of the joints resting on a limit (lower limits first, then upper). The first two blocks
+have the same place for every grasp of a hand, which lets a batch be assembled as one tensor.
+The problem is
 
 .. math::
 
@@ -28,7 +30,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from itertools import pairwise
 
 import numpy as np
 
@@ -80,7 +81,8 @@ class EquilibriumProblem:
     tendon_ratio
         (n_tendon, n_actuator) float, R.
     limit_joint, limit_sign
-        (n_limit,) int: joint index and +1 (lower limit) / −1 (upper limit) of each reaction.
+        (n_limit,) int / float: joint index and +1 (lower limit) / −1 (upper limit) of each
+        reaction column.
     generators
         (g, 6) float, world: cone generators [force; moment about contact point].
     contact_index
@@ -154,7 +156,7 @@ def build_equilibrium_problems(
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
 ) -> list[EquilibriumProblem]:
-    """Build the QPs of many grasps of one hand; the contact algebra runs once for all.
+    """Build the QPs of many grasps of one hand; the algebra runs once on stacked arrays.
 
     Raises
     ------
@@ -166,50 +168,13 @@ def build_equilibrium_problems(
     if not grasps:
         return []
     kinematics = [_grasp_kinematics(hand, g, tolerances) for g in grasps]
-    contacts = [c for g in grasps for c in g.contacts]
-    counts = np.array([len(g.contacts) for g in grasps])
-    centers = np.repeat(np.array([g.object.center_of_mass for g in grasps]), counts, axis=0)
-    maps = build_contact_maps(
-        normals=np.array([c.normal for c in contacts]),
-        points=np.array([c.point for c in contacts]),
-        mu=np.array([c.mu for c in contacts]),
-        torsional_mu=np.array([c.torsional_mu for c in contacts]),
-        jacobians=np.concatenate([k.contact_jacobians for k in kinematics]),
-        object_centers=centers, rhos=np.repeat([g.object.rho for g in grasps], counts),
-        num_edges=friction_edges)
+    parts = [_GraspPart.of(g) for g in grasps]
     blocks = build_actuation_blocks(actuation, hand.actuator_names, hand.actuation.tendon_ratio)
-    context = _HandContext.of(hand, tolerances)
-    contact_bounds = np.concatenate(([0], np.cumsum(counts)))
-    generator_bounds = np.searchsorted(maps.contact_index, contact_bounds)
-    return [
-        _problem_from_maps(grasp, kin, maps, slice(c0, c1), slice(g0, g1), blocks, context)
-        for grasp, kin, (c0, c1), (g0, g1) in zip(
-            grasps, kinematics, pairwise(contact_bounds), pairwise(generator_bounds),
-            strict=True)
-    ]
-
-
-def _grasp_kinematics(hand: Hand, grasp: Grasp, tolerances: Tolerances) -> HandKinematics:
-    q = hand.joint_vector(grasp.joint_values, what=f"grasp {grasp.id!r}")
-    return hand.compute_kinematics(
-        q, base_pose=grasp.base_pose, contact_bodies=[c.body for c in grasp.contacts],
-        contact_points=grasp.contact_points, limit_tolerance=tolerances.limit_contact)
-
-
-@dataclass(frozen=True, slots=True)
-class _HandContext:
-    """Per-hand constants of the assembly."""
-
-    is_slide: BoolArray
-    tendon_ratio: FloatArray
-    names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
-    tolerances: Tolerances
-
-    @classmethod
-    def of(cls, hand: Hand, tolerances: Tolerances) -> _HandContext:
-        return cls(np.array([t == "slide" for t in hand.joint_types]),
-                   hand.actuation.tendon_ratio,
-                   (hand.joint_names, hand.tendon_names, hand.actuator_names), tolerances)
+    context = _HandContext(np.array([t == "slide" for t in hand.joint_types]),
+                           hand.actuation.tendon_ratio,
+                           (hand.joint_names, hand.tendon_names, hand.actuator_names),
+                           tolerances)
+    return _assemble(parts, kinematics, blocks, context, friction_edges)
 
 
 def assemble_equilibrium_problem(
@@ -235,110 +200,212 @@ def assemble_equilibrium_problem(
     Parameters are those of :class:`EquilibriumProblem`; ``kinematics`` comes from
     :meth:`Hand.compute_kinematics`; ``names`` is (joint, tendon, actuator) names.
     """
-    k = contact_points.shape[0]
-    maps = build_contact_maps(
-        normals=contact_normals, points=contact_points, mu=mu, torsional_mu=torsional_mu,
-        jacobians=kinematics.contact_jacobians,
-        object_centers=np.broadcast_to(object_center, (k, 3)), rhos=np.full(k, float(rho)),
-        num_edges=friction_edges)
     joint_names, tendon_names, actuator_names = (tuple(n) for n in names)
-    blocks = build_actuation_blocks(actuation, actuator_names, tendon_ratio)
-    context = _HandContext(is_slide, tendon_ratio, (joint_names, tendon_names, actuator_names),
-                           tolerances)
-    part = _GraspPart(grasp_id, contact_bodies, contact_points,
+    part = _GraspPart(grasp_id, tuple(contact_bodies), np.asarray(contact_points, dtype=float),
+                      np.asarray(contact_normals, dtype=float), np.asarray(mu, dtype=float),
+                      np.asarray(torsional_mu, dtype=float),
                       np.asarray(object_center, dtype=float), float(rho))
-    return _problem_from_maps(part, kinematics, maps, slice(0, k),
-                              slice(0, maps.generators.shape[0]), blocks, context)
+    blocks = build_actuation_blocks(actuation, actuator_names, tendon_ratio)
+    context = _HandContext(np.asarray(is_slide, dtype=bool), tendon_ratio,
+                           (joint_names, tendon_names, actuator_names), tolerances)
+    return _assemble([part], [kinematics], blocks, context, friction_edges)[0]
+
+
+def _grasp_kinematics(hand: Hand, grasp: Grasp, tolerances: Tolerances) -> HandKinematics:
+    q = hand.joint_vector(grasp.joint_values, what=f"grasp {grasp.id!r}")
+    return hand.compute_kinematics(
+        q, base_pose=grasp.base_pose, contact_bodies=[c.body for c in grasp.contacts],
+        contact_points=grasp.contact_points, limit_tolerance=tolerances.limit_contact)
+
+
+@dataclass(frozen=True, slots=True)
+class _HandContext:
+    """Per-hand constants of the assembly."""
+
+    is_slide: BoolArray
+    tendon_ratio: FloatArray
+    names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+    tolerances: Tolerances
 
 
 @dataclass(frozen=True, slots=True)
 class _GraspPart:
-    """The grasp fields the assembly reads (a Grasp or the same from raw arrays)."""
+    """The grasp fields the assembly reads, as arrays (from a Grasp or from raw inputs)."""
 
     id: str
     bodies: tuple[str, ...]
-    contact_points: FloatArray
-    center_of_mass: FloatArray
+    points: FloatArray
+    normals: FloatArray
+    mu: FloatArray
+    torsional_mu: FloatArray
+    center: FloatArray
     rho: float
 
-
-def _problem_from_maps(grasp: Grasp | _GraspPart, kinematics: HandKinematics,
-                       maps: ContactMaps, contacts: slice, columns: slice,
-                       blocks: ActuationBlocks, context: _HandContext) -> EquilibriumProblem:
-    """One grasp's QP from its slice of the stacked contact maps (module docstring)."""
-    if isinstance(grasp, Grasp):
-        grasp = _GraspPart(grasp.id, tuple(c.body for c in grasp.contacts),
-                           grasp.contact_points, grasp.object.center_of_mass, grasp.object.rho)
-    spring = kinematics.spring_torque
-    row_length = np.where(context.is_slide, 1.0, grasp.rho)
-    if not blocks.tension_floor > 0 and not np.any(spring):
-        raise ProblemDefinitionError(
-            f"grasp {grasp.id!r}: the actuation admits the trivial all-zero solution (no tendon "
-            "force is required and the springs are at rest); give a tension, a total tension "
-            "or a positive lower bound")
-    scale = blocks.tension_scale + float(np.sum(np.abs(spring) / row_length))
-    limit_joint, limit_sign = _limit_reactions(kinematics)
-    layout = _layout(columns.stop - columns.start, blocks, limit_joint.shape[0])
-    tendon_torque_map = kinematics.tendon_jacobian.T @ context.tendon_ratio  # (nv, n_act) [m]
-    equality = np.zeros((spring.shape[0] + blocks.extra_rhs.shape[0], layout.slack.stop))
-    _fill_equality(equality, maps.hand_map[:, columns], tendon_torque_map, limit_joint,
-                   limit_sign, blocks, layout)
-    rhs = np.concatenate((spring - tendon_torque_map @ blocks.offset, blocks.extra_rhs))
-    row_scale = np.concatenate((1.0 / (row_length * scale),
-                                np.full(blocks.extra_rhs.shape[0], 1.0 / scale)))
-    objective = np.zeros((6, layout.slack.stop))
-    objective[:, layout.beta] = maps.grasp_map[:, columns] * (1.0 / scale)
-    tolerances = context.tolerances
-    qp = NonnegativeQP(
-        objective_matrix=objective, equality_matrix=equality * row_scale[:, None],
-        equality_rhs=rhs * row_scale, feasibility_tol=tolerances.feasibility_rel,
-        certificate_bound=tolerances.certificate_force_ratio * scale)
-    joint_names, tendon_names, actuator_names = context.names
-    return EquilibriumProblem(
-        grasp_id=grasp.id, qp=qp, mode=blocks.mode, actuation_scale=scale,
-        joint_row_length=row_length, layout=layout, actuator_offset=blocks.offset,
-        tendon_ratio=context.tendon_ratio, limit_joint=limit_joint, limit_sign=limit_sign,
-        generators=maps.generators[columns],
-        contact_index=maps.contact_index[columns] - contacts.start,
-        contact_points=grasp.contact_points, contact_normals=maps.normals[contacts],
-        object_center=np.asarray(grasp.center_of_mass, dtype=float), rho=float(grasp.rho),
-        contact_bodies=grasp.bodies, joint_names=joint_names, tendon_names=tendon_names,
-        actuator_names=actuator_names, tolerances=tolerances)
+    @classmethod
+    def of(cls, grasp: Grasp) -> _GraspPart:
+        contacts = grasp.contacts
+        return cls(grasp.id, tuple(c.body for c in contacts), grasp.contact_points,
+                   grasp.contact_normals, np.array([c.mu for c in contacts]),
+                   np.array([c.torsional_mu for c in contacts]), grasp.object.center_of_mass,
+                   grasp.object.rho)
 
 
-def _layout(n_beta: int, blocks: ActuationBlocks, n_limit: int) -> VariableLayout:
-    a = n_beta + blocks.num_free
-    lim = a + n_limit
-    return VariableLayout(beta=slice(0, n_beta), actuator=slice(n_beta, a),
-                          limit=slice(a, lim), slack=slice(lim, lim + blocks.slack_rows.shape[0]))
+def _assemble(parts: Sequence[_GraspPart], kinematics: Sequence[HandKinematics],
+              blocks: ActuationBlocks, context: _HandContext,
+              friction_edges: int) -> list[EquilibriumProblem]:
+    """The QPs of a batch of grasps of one hand (module docstring), built as stacked tensors."""
+    counts = np.array([p.points.shape[0] for p in parts])
+    rhos = np.array([p.rho for p in parts])
+    centers = np.array([p.center for p in parts])
+    maps = build_contact_maps(
+        normals=np.concatenate([p.normals for p in parts]),
+        points=np.concatenate([p.points for p in parts]),
+        mu=np.concatenate([p.mu for p in parts]),
+        torsional_mu=np.concatenate([p.torsional_mu for p in parts]),
+        jacobians=np.concatenate([k.contact_jacobians for k in kinematics]),
+        object_centers=np.repeat(centers, counts, axis=0), rhos=np.repeat(rhos, counts),
+        num_edges=friction_edges)
+    spring = np.array([k.spring_torque for k in kinematics])  # (B, nv)
+    row_length = np.where(context.is_slide[None, :], 1.0, rhos[:, None])  # (B, nv)
+    _reject_trivial(parts, blocks, spring)
+    scale = blocks.tension_scale + np.sum(np.abs(spring) / row_length, axis=1)  # (B,)
+    contact_start = np.concatenate(([0], np.cumsum(counts)))
+    generator_start = np.searchsorted(maps.contact_index, contact_start)
+    owner = np.repeat(np.arange(len(parts)), np.diff(generator_start))
+    limits = _LimitColumns.of(kinematics)
+    layout = _layout(blocks, np.diff(generator_start), limits.counts)
+    equality, rhs = _equality_rows(kinematics, maps, blocks, context, layout, owner,
+                                   generator_start, spring, limits)
+    row_scale = np.concatenate((1.0 / (row_length * scale[:, None]),
+                                np.repeat(1.0 / scale[:, None], rhs.shape[1] - spring.shape[1],
+                                          axis=1)), axis=1)
+    equality *= row_scale[:, :, None]
+    rhs *= row_scale
+    objective = np.zeros((len(parts), 6, layout.width))
+    local = np.arange(owner.size) - generator_start[owner]
+    objective[owner, :, layout.prefix + local] = (maps.grasp_map / scale[owner]).T
+    return [
+        _problem(part, b, maps, equality, rhs, objective, blocks, context, layout, limits,
+                 slice(contact_start[b], contact_start[b + 1]),
+                 slice(generator_start[b], generator_start[b + 1]), float(scale[b]),
+                 row_length[b])
+        for b, part in enumerate(parts)
+    ]
 
 
-def _fill_equality(equality: FloatArray, hand_map: FloatArray, tendon_torque_map: FloatArray,
-                   limit_joint: IntArray, limit_sign: FloatArray, blocks: ActuationBlocks,
-                   layout: VariableLayout) -> None:
-    """Unscaled rows: joint equilibrium (nv), then normalisation / upper-bound rows."""
-    nv = hand_map.shape[0]
-    equality[:nv, layout.beta] = hand_map
+def _reject_trivial(parts: Sequence[_GraspPart], blocks: ActuationBlocks,
+                    spring: FloatArray) -> None:
+    if blocks.tension_floor > 0:
+        return
+    for part, torque in zip(parts, spring, strict=True):
+        if not np.any(torque):
+            raise ProblemDefinitionError(
+                f"grasp {part.id!r}: the actuation admits the trivial all-zero solution (no "
+                "tendon force is required and the springs are at rest); give a tension, a "
+                "total tension or a positive lower bound")
+
+
+@dataclass(frozen=True, slots=True)
+class _LimitColumns:
+    """Limit reactions of a batch, ordered by grasp, then lower before upper, then joint."""
+
+    grasp: IntArray  # (L,) owner of each reaction column
+    joint: IntArray  # (L,)
+    sign: FloatArray  # (L,) +1 lower limit, −1 upper limit
+    index: IntArray  # (L,) position among its grasp's reactions
+    start: IntArray  # (B + 1,) first reaction of each grasp
+    counts: IntArray  # (B,)
+
+    @classmethod
+    def of(cls, kinematics: Sequence[HandKinematics]) -> _LimitColumns:
+        lower_b, lower_j = np.nonzero(np.array([k.at_lower_limit for k in kinematics]))
+        upper_b, upper_j = np.nonzero(np.array([k.at_upper_limit for k in kinematics]))
+        grasp = np.concatenate((lower_b, upper_b))
+        order = np.argsort(grasp, kind="stable")  # per grasp: lower limits, then upper
+        grasp = grasp[order]
+        joint = np.concatenate((lower_j, upper_j))[order]
+        sign = np.concatenate((np.ones(lower_b.size), -np.ones(upper_b.size)))[order]
+        start = np.searchsorted(grasp, np.arange(len(kinematics) + 1))
+        index = np.arange(grasp.size) - start[grasp]
+        return cls(grasp, joint.astype(np.intp), sign, index, start, np.diff(start))
+
+
+@dataclass(frozen=True, slots=True)
+class _BatchLayout:
+    """Column blocks ``[a'; s; β; λ]`` of a batch: a', s fixed; β and λ sized per grasp."""
+
+    num_free: int
+    prefix: int  # first β column
+    betas: IntArray  # (B,) generators per grasp
+    limits: IntArray  # (B,) limit reactions per grasp
+    width: int  # columns of the batch tensor
+
+    def of_grasp(self, b: int) -> VariableLayout:
+        beta_end = self.prefix + int(self.betas[b])
+        return VariableLayout(actuator=slice(0, self.num_free),
+                              slack=slice(self.num_free, self.prefix),
+                              beta=slice(self.prefix, beta_end),
+                              limit=slice(beta_end, beta_end + int(self.limits[b])))
+
+
+def _layout(blocks: ActuationBlocks, betas: IntArray, limits: IntArray) -> _BatchLayout:
+    prefix = blocks.num_free + blocks.slack_rows.shape[0]
+    return _BatchLayout(blocks.num_free, prefix, betas, limits,
+                        prefix + int(np.max(betas + limits)))
+
+
+def _equality_rows(kinematics: Sequence[HandKinematics], maps: ContactMaps,
+                   blocks: ActuationBlocks, context: _HandContext, layout: _BatchLayout,
+                   owner: IntArray, generator_start: IntArray, spring: FloatArray,
+                   limits: _LimitColumns) -> tuple[FloatArray, FloatArray]:
+    """Unscaled equality rows of every grasp: (B, q, n) matrices and (B, q) right-hand sides."""
+    batch, nv = spring.shape
+    extra = blocks.extra_rhs.shape[0]
+    equality = np.zeros((batch, nv + extra, layout.width))
+    tendon = np.array([k.tendon_jacobian for k in kinematics])  # (B, n_tendon, nv)
+    torque_map = np.einsum("btv,tk->bvk", tendon, context.tendon_ratio)  # (B, nv, n_act) [m]
+    free = slice(0, layout.num_free)
     if blocks.num_free:
-        equality[:nv, layout.actuator] = tendon_torque_map
-        equality[nv:, layout.actuator] = blocks.extra_actuator
-    equality[limit_joint, layout.limit.start + np.arange(limit_joint.shape[0])] = -limit_sign
+        equality[:, :nv, free] = torque_map
+        equality[:, nv:, free] = blocks.extra_actuator
     n_slack = blocks.slack_rows.shape[0]
     if n_slack:
-        rows = equality.shape[0] - n_slack + np.arange(n_slack)
-        equality[rows, layout.slack.start + np.arange(n_slack)] = 1.0
+        equality[:, nv + extra - n_slack + np.arange(n_slack),
+                 layout.num_free + np.arange(n_slack)] = 1.0
+    local = np.arange(owner.size) - generator_start[owner]
+    equality[owner, :nv, layout.prefix + local] = maps.hand_map.T
+    # a reaction +e_j (lower limit) or −e_j (upper) enters joint equilibrium as −L λ
+    equality[limits.grasp, limits.joint,
+             layout.prefix + layout.betas[limits.grasp] + limits.index] = -limits.sign
+    rhs = np.zeros((batch, nv + extra))
+    rhs[:, :nv] = spring - torque_map @ blocks.offset
+    rhs[:, nv:] = blocks.extra_rhs
+    return equality, rhs
 
 
-_NO_LIMITS = (np.zeros(0, dtype=np.intp), np.zeros(0))
-for _empty in _NO_LIMITS:
-    _empty.setflags(write=False)
-
-
-def _limit_reactions(kinematics: HandKinematics) -> tuple[IntArray, FloatArray]:
-    if not (kinematics.at_lower_limit.any() or kinematics.at_upper_limit.any()):
-        return _NO_LIMITS
-    lower = np.flatnonzero(kinematics.at_lower_limit)
-    upper = np.flatnonzero(kinematics.at_upper_limit)
-    joints = np.concatenate((lower, upper)).astype(np.intp)
-    signs = np.concatenate((np.ones(lower.size), -np.ones(upper.size)))
-    return joints, signs
+def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
+             rhs: FloatArray, objective: FloatArray, blocks: ActuationBlocks,
+             context: _HandContext, layout: _BatchLayout, limits: _LimitColumns,
+             contacts: slice, columns: slice, scale: float,
+             row_length: FloatArray) -> EquilibriumProblem:
+    """Grasp b's problem, copied out of the batch tensors and trimmed to its own columns."""
+    own = layout.of_grasp(b)
+    width = own.limit.stop
+    tolerances = context.tolerances
+    # copies, so that a kept problem does not keep its whole batch's tensors alive
+    qp = NonnegativeQP(objective_matrix=objective[b, :, :width].copy(),
+                       equality_matrix=equality[b, :, :width].copy(), equality_rhs=rhs[b].copy(),
+                       feasibility_tol=tolerances.feasibility_rel,
+                       certificate_bound=tolerances.certificate_force_ratio * scale)
+    joint_names, tendon_names, actuator_names = context.names
+    reactions = slice(limits.start[b], limits.start[b + 1])
+    return EquilibriumProblem(
+        grasp_id=part.id, qp=qp, mode=blocks.mode, actuation_scale=scale,
+        joint_row_length=row_length.copy(), layout=own, actuator_offset=blocks.offset,
+        tendon_ratio=context.tendon_ratio, limit_joint=limits.joint[reactions],
+        limit_sign=limits.sign[reactions], generators=maps.generators[columns].copy(),
+        contact_index=maps.contact_index[columns] - contacts.start,
+        contact_points=part.points, contact_normals=maps.normals[contacts].copy(),
+        object_center=np.asarray(part.center, dtype=float), rho=float(part.rho),
+        contact_bodies=part.bodies, joint_names=joint_names, tendon_names=tendon_names,
+        actuator_names=actuator_names, tolerances=tolerances)
