@@ -12,11 +12,11 @@ from underact.analysis.problem import (
     build_equilibrium_problem,
     build_equilibrium_problems,
 )
-from underact.analysis.result import EquilibriumResult, Verdict, build_result
+from underact.analysis.result import EquilibriumResult, Verdict, build_result, build_results
 from underact.exceptions import SolverError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
-from underact.solvers import QPBackend, make_backend
+from underact.solvers import QPBackend, QPSolution, make_backend
 from underact.solvers.presolve import solve_with_presolve
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 
@@ -52,19 +52,26 @@ def solve_equilibrium_problem(
     """
     solver = make_backend(backend, tolerances=problem.tolerances) if isinstance(
         backend, str) else backend
+    result = build_result(problem, _solve(problem, solver))
+    _check_answered(result, on_failure)
+    return result
+
+
+def _solve(problem: EquilibriumProblem, solver: QPBackend) -> QPSolution:
     try:
-        solution = solve_with_presolve(solver, problem.qp)
+        return solve_with_presolve(solver, problem.qp)
     except Exception as err:  # any crash inside a backend is a SolverError, chained
         raise SolverError(f"grasp {problem.grasp_id!r}: backend {solver.name!r} crashed: "
                           f"{err}") from err
-    result = build_result(problem, solution)
+
+
+def _check_answered(result: EquilibriumResult, on_failure: OnFailure) -> None:
     if result.verdict is Verdict.INDETERMINATE and on_failure == "raise":
-        report = solution.report
+        report = result.solver
         raise SolverError(
-            f"grasp {problem.grasp_id!r}: backend {report.backend!r} gave no answer "
+            f"grasp {result.grasp_id!r}: backend {report.backend!r} gave no answer "
             f"({report.status.value}, raw {report.raw_status!r}) {report.message}".rstrip()
             + "; try backend='clarabel' or report the grasp")
-    return result
 
 
 def analyze_grasp(
@@ -117,8 +124,9 @@ def analyze_grasps(
         problems = build_equilibrium_problems(
             hand, pending[start:start + chunk_size], actuation=actuation,
             friction_edges=friction_edges, tolerances=tolerances)
-        for problem in problems:
-            result = solve_equilibrium_problem(problem, backend=solver, on_failure=on_failure)
+        solutions = [_solve(problem, solver) for problem in problems]
+        for result in build_results(problems, solutions):
+            _check_answered(result, on_failure)
             results.append(result)
             if progress is not None:
                 progress(result)

@@ -255,6 +255,9 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: Sequence[HandKinematics],
               friction_edges: int) -> list[EquilibriumProblem]:
     """The QPs of a batch of grasps of one hand (module docstring), built as stacked tensors."""
     counts = np.array([p.points.shape[0] for p in parts])
+    if not counts.all():
+        empty = [p.id for p, c in zip(parts, counts, strict=True) if not c]
+        raise ProblemDefinitionError(f"grasps {empty} have no contacts")
     rhos = np.array([p.rho for p in parts])
     centers = np.array([p.center for p in parts])
     maps = build_contact_maps(

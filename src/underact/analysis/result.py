@@ -13,6 +13,7 @@ Verdict rules (DESIGN.md):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Any
@@ -30,9 +31,10 @@ from underact.solvers.base import (
     equality_violation,
     farkas_margin,
 )
-from underact.typed import FloatArray
+from underact.typed import FloatArray, IntArray
 
-__all__ = ["EquilibriumResiduals", "EquilibriumResult", "Verdict", "build_result"]
+__all__ = ["EquilibriumResiduals", "EquilibriumResult", "Verdict", "build_result",
+           "build_results"]
 
 
 class Verdict(StrEnum):
@@ -217,17 +219,71 @@ def build_result(problem: EquilibriumProblem, solution: QPSolution) -> Equilibri
     :func:`~underact.solvers.base.check_farkas_certificate` accepts. A claim that fails its
     check becomes ``indeterminate`` with the reason in the solver report's message.
     """
-    solution = _verified(problem, solution)
+    return build_results([problem], [solution])[0]
+
+
+def build_results(problems: Sequence[EquilibriumProblem],
+                  solutions: Sequence[QPSolution]) -> list[EquilibriumResult]:
+    """:func:`build_result` for many grasps, the per-contact algebra on stacked arrays."""
+    solutions = [_verified(p, s) for p, s in zip(problems, solutions, strict=True)]
+    xs = [s.x if s.report.status is SolverStatus.OPTIMAL else np.full(p.qp.num_variables, np.nan)
+          for p, s in zip(problems, solutions, strict=True)]
+    contacts = _ContactOutcome.of(problems, xs)
+    results = []
+    for b, (problem, solution, x) in enumerate(zip(problems, solutions, xs, strict=True)):
+        verdict, margin, bound = _verdict(problem, solution, x)
+        results.append(_result(problem, solution, verdict, x, margin, bound, contacts, b))
+    return results
+
+
+def _verdict(problem: EquilibriumProblem, solution: QPSolution,
+             x: FloatArray) -> tuple[Verdict, float, float]:
+    """(verdict, infeasibility margin, certified force bound) of one verified solution."""
     status = solution.report.status
     if status is SolverStatus.OPTIMAL:
-        return _feasible_result(problem, solution)
-    verdict = Verdict.SLIP if status is SolverStatus.INFEASIBLE else Verdict.INDETERMINATE
-    margin = bound = 0.0
-    if verdict is Verdict.SLIP:
-        margin = farkas_margin(problem.qp, solution.certificate)
-        bound = certified_bound(problem.qp, solution.certificate)
-    return _assemble(problem, solution, verdict, np.full(problem.qp.num_variables, np.nan),
-                     margin, bound)
+        norm = float(np.linalg.norm(problem.qp.objective_matrix @ x)) * problem.actuation_scale
+        threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
+        return (Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED), 0.0, 0.0
+    if status is SolverStatus.INFEASIBLE:
+        return (Verdict.SLIP, farkas_margin(problem.qp, solution.certificate),
+                certified_bound(problem.qp, solution.certificate))
+    return Verdict.INDETERMINATE, 0.0, 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class _ContactOutcome:
+    """Contact forces and residual wrenches of a batch (NaN for grasps without forces)."""
+
+    forces: FloatArray  # (K, 3) [N], world
+    normal: FloatArray  # (K,) [N]
+    tangential: FloatArray  # (K, 3) [N], world
+    torsion: FloatArray  # (K,) [N·m]
+    residual_force: FloatArray  # (B, 3) [N], world
+    residual_torque: FloatArray  # (B, 3) [N·m], world, about each object's centre
+    contact_start: IntArray  # (B + 1,)
+
+    @classmethod
+    def of(cls, problems: Sequence[EquilibriumProblem],
+           xs: Sequence[FloatArray]) -> _ContactOutcome:
+        counts = np.array([p.contact_points.shape[0] for p in problems])
+        contact_start = np.concatenate(([0], np.cumsum(counts)))
+        index = np.concatenate([p.contact_index + contact_start[b]
+                                for b, p in enumerate(problems)])
+        beta = np.concatenate([x[p.layout.beta] for p, x in zip(problems, xs, strict=True)])
+        generators = np.concatenate([p.generators for p in problems])
+        wrenches = np.add.reduceat(beta[:, None] * generators,
+                                   np.searchsorted(index, np.arange(contact_start[-1])), axis=0)
+        forces, moments = wrenches[:, :3], wrenches[:, 3:]
+        normals = np.concatenate([p.contact_normals for p in problems])
+        arms = (np.concatenate([p.contact_points for p in problems])
+                - np.repeat(np.array([p.object_center for p in problems]), counts, axis=0))
+        normal = np.einsum("ki,ki->k", forces, normals)
+        torque = cross(arms, forces) + moments
+        return cls(forces=forces, normal=normal, tangential=forces - normal[:, None] * normals,
+                   torsion=np.einsum("ki,ki->k", moments, normals),
+                   residual_force=np.add.reduceat(forces, contact_start[:-1], axis=0),
+                   residual_torque=np.add.reduceat(torque, contact_start[:-1], axis=0),
+                   contact_start=contact_start)
 
 
 def _verified(problem: EquilibriumProblem, solution: QPSolution) -> QPSolution:
@@ -253,42 +309,29 @@ def _verified(problem: EquilibriumProblem, solution: QPSolution) -> QPSolution:
     return QPSolution.failed(qp, rejected)
 
 
-def _feasible_result(problem: EquilibriumProblem, solution: QPSolution) -> EquilibriumResult:
-    scaled_wrench = problem.qp.objective_matrix @ solution.x
-    norm = float(np.linalg.norm(scaled_wrench)) * problem.actuation_scale
-    threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
-    verdict = Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED
-    return _assemble(problem, solution, verdict, solution.x, 0.0, 0.0)
-
-
-def _assemble(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
-              x: FloatArray, margin: float, bound: float) -> EquilibriumResult:
+def _result(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
+            x: FloatArray, margin: float, bound: float, contacts: _ContactOutcome,
+            b: int) -> EquilibriumResult:
     layout = problem.layout
-    beta = x[layout.beta]
-    starts = np.searchsorted(problem.contact_index, np.arange(problem.contact_points.shape[0]))
-    wrenches = np.add.reduceat(beta[:, None] * problem.generators, starts, axis=0)
-    forces, moments = wrenches[:, :3], wrenches[:, 3:]
-    normals = problem.contact_normals
-    normal_forces = np.einsum("ki,ki->k", forces, normals)
+    own = slice(contacts.contact_start[b], contacts.contact_start[b + 1])
     actuators = problem.actuator_offset + x[layout.actuator] if problem.mode != "given" else \
         problem.actuator_offset.copy()
     limits = np.bincount(problem.limit_joint, weights=problem.limit_sign * x[layout.limit],
                          minlength=problem.num_joints).astype(float)
-    residual_force = forces.sum(axis=0)
-    residual_torque = (cross(problem.contact_points - problem.object_center, forces)
-                       + moments).sum(axis=0)
+    residual_force = contacts.residual_force[b]
+    residual_torque = contacts.residual_torque[b]
     wrench_norm = float(np.sqrt(residual_force @ residual_force
                                 + (residual_torque @ residual_torque) / problem.rho**2))
     return EquilibriumResult(
         grasp_id=problem.grasp_id, verdict=verdict, solver=solution.report,
-        contact_bodies=problem.contact_bodies, contact_forces=forces,
-        normal_forces=normal_forces,
-        tangential_forces=forces - normal_forces[:, None] * normals,
-        torsional_moments=np.einsum("ki,ki->k", moments, normals),
+        contact_bodies=problem.contact_bodies, contact_forces=contacts.forces[own].copy(),
+        normal_forces=contacts.normal[own].copy(),
+        tangential_forces=contacts.tangential[own].copy(),
+        torsional_moments=contacts.torsion[own].copy(),
         actuator_names=problem.actuator_names, actuator_forces=actuators,
         tendon_names=problem.tendon_names, tendon_tensions=problem.tendon_ratio @ actuators,
         joint_names=problem.joint_names, limit_torques=limits,
-        residual_force=residual_force, residual_torque=residual_torque,
+        residual_force=residual_force.copy(), residual_torque=residual_torque.copy(),
         residual_norm=wrench_norm, actuation_scale=problem.actuation_scale,
         objective=wrench_norm**2, infeasibility_margin=margin, certified_force_bound=bound, x=x,
         multipliers=solution.multipliers, certificate=solution.certificate, problem=problem)
