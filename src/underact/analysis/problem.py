@@ -274,18 +274,18 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: Sequence[HandKinematics],
     scale = blocks.tension_scale + np.sum(np.abs(spring) / row_length, axis=1)  # (B,)
     contact_start = np.concatenate(([0], np.cumsum(counts)))
     generator_start = np.searchsorted(maps.contact_index, contact_start)
-    owner = np.repeat(np.arange(len(parts)), np.diff(generator_start))
+    owner = np.repeat(np.arange(len(parts)), np.diff(generator_start))  # grasp of generator
+    local = np.arange(owner.size) - generator_start[owner]  # its index within the grasp
     limits = _LimitColumns.of(kinematics)
     layout = _layout(blocks, np.diff(generator_start), limits.counts)
-    equality, rhs = _equality_rows(kinematics, maps, blocks, context, layout, owner,
-                                   generator_start, spring, limits)
+    equality, rhs = _equality_rows(kinematics, maps, blocks, context, layout, owner, local,
+                                   spring, limits)
     row_scale = np.concatenate((1.0 / (row_length * scale[:, None]),
                                 np.repeat(1.0 / scale[:, None], rhs.shape[1] - spring.shape[1],
                                           axis=1)), axis=1)
     equality *= row_scale[:, :, None]
     rhs *= row_scale
     objective = np.zeros((len(parts), 6, layout.width))
-    local = np.arange(owner.size) - generator_start[owner]
     objective[owner, :, layout.prefix + local] = (maps.grasp_map / scale[owner]).T
     return [
         _problem(part, b, maps, equality, rhs, objective, blocks, context, layout, limits,
@@ -359,7 +359,7 @@ def _layout(blocks: ActuationBlocks, betas: IntArray, limits: IntArray) -> _Batc
 
 def _equality_rows(kinematics: Sequence[HandKinematics], maps: ContactMaps,
                    blocks: ActuationBlocks, context: _HandContext, layout: _BatchLayout,
-                   owner: IntArray, generator_start: IntArray, spring: FloatArray,
+                   owner: IntArray, local: IntArray, spring: FloatArray,
                    limits: _LimitColumns) -> tuple[FloatArray, FloatArray]:
     """Unscaled equality rows of every grasp: (B, q, n) matrices and (B, q) right-hand sides."""
     batch, nv = spring.shape
@@ -375,7 +375,6 @@ def _equality_rows(kinematics: Sequence[HandKinematics], maps: ContactMaps,
     if n_slack:
         equality[:, nv + extra - n_slack + np.arange(n_slack),
                  layout.num_free + np.arange(n_slack)] = 1.0
-    local = np.arange(owner.size) - generator_start[owner]
     equality[owner, :nv, layout.prefix + local] = maps.hand_map.T
     # a reaction +e_j (lower limit) or −e_j (upper) enters joint equilibrium as −L λ
     equality[limits.grasp, limits.joint,
