@@ -450,3 +450,21 @@ def test_unknown_fields_are_rejected_with_a_suggestion(tmp_path):
     message = str(info.value)
     assert "grasps[1] (id 'fingertip_pinch').contacts[0]" in message
     assert "'torsional_m'" in message and "did you mean 'torsional_mu'" in message
+
+
+def test_grasps_and_actuation_modes_pickle_and_compare_by_value():
+    import pickle
+
+    from underact.model.demo import demo_grasps
+
+    grasps = demo_grasps()
+    for grasp in grasps:
+        clone = pickle.loads(pickle.dumps(grasp))
+        assert clone == grasp and clone is not grasp
+        assert dict(clone.joint_values) == dict(grasp.joint_values)
+    assert grasps[0] != grasps[1]
+    moved = underact.Contact(body="palm", point=[0, 0, 1e-9], normal=[0, 0, -1], mu=0.5)
+    assert moved != underact.Contact(body="palm", point=[0, 0, 0], normal=[0, 0, -1], mu=0.5)
+    for mode in (underact.GivenTension({"hand": 3.0}), underact.TotalTension(2.0),
+                 underact.TensionBounds(lower={"hand": 1.0}, upper={"hand": 4.0})):
+        assert pickle.loads(pickle.dumps(mode)) == mode

@@ -41,6 +41,9 @@ class GivenTension:
     def __post_init__(self) -> None:
         object.__setattr__(self, "forces", _frozen_mapping(self.forces))
 
+    def __reduce__(self) -> tuple[object, tuple[object, ...]]:
+        return (GivenTension, (dict(self.forces),))
+
 
 @dataclass(frozen=True, slots=True)
 class TotalTension:
@@ -64,6 +67,9 @@ class TensionBounds:
     def __post_init__(self) -> None:
         object.__setattr__(self, "lower", _frozen_mapping(self.lower))
         object.__setattr__(self, "upper", _frozen_mapping(self.upper))
+
+    def __reduce__(self) -> tuple[object, tuple[object, ...]]:
+        return (TensionBounds, (dict(self.lower), dict(self.upper)))
 
 
 ActuationMode = GivenTension | TotalTension | TensionBounds

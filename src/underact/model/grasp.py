@@ -9,12 +9,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
 from types import MappingProxyType
 
 import numpy as np
 
 from underact.exceptions import GeometryError, ProblemDefinitionError
-from underact.model.pose import Pose, _frozen
+from underact.model.pose import Pose, _frozen, fields_equal
 from underact.typed import FloatArray
 
 __all__ = ["Contact", "ContactType", "Grasp", "GraspObject", "NORMAL_UNIT_TOL"]
@@ -44,7 +45,7 @@ def _check_coefficient(value: float, what: str) -> float:
     return value
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class Contact:
     """One hand–object contact.
 
@@ -72,6 +73,9 @@ class Contact:
     type: ContactType = ContactType.POINT
     torsional_mu: float = 0.0
 
+    __eq__ = fields_equal
+    __hash__ = None  # type: ignore[assignment]
+
     def __post_init__(self) -> None:
         point = _frozen(self.point, (3,), f"contact on {self.body!r}: point")
         normal = np.array(_frozen(self.normal, (3,), f"contact on {self.body!r}: normal"))
@@ -96,7 +100,7 @@ class Contact:
         object.__setattr__(self, "torsional_mu", torsional)
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class GraspObject:
     """The grasped object as the analysis sees it.
 
@@ -115,6 +119,9 @@ class GraspObject:
     center_of_mass: FloatArray
     rho: float
 
+    __eq__ = fields_equal
+    __hash__ = None  # type: ignore[assignment]
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "center_of_mass",
                            _frozen(self.center_of_mass, (3,), "object center_of_mass"))
@@ -124,7 +131,7 @@ class GraspObject:
         object.__setattr__(self, "rho", rho)
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class Grasp:
     """A hand posture in contact with an object.
 
@@ -148,6 +155,9 @@ class Grasp:
     contacts: tuple[Contact, ...]
     base_pose: Pose = field(default_factory=Pose.identity)
 
+    __eq__ = fields_equal
+    __hash__ = None  # type: ignore[assignment]
+
     def __post_init__(self) -> None:
         values = {}
         for name, value in dict(self.joint_values).items():
@@ -160,6 +170,11 @@ class Grasp:
         if not self.contacts:
             raise ProblemDefinitionError(f"grasp {self.id!r} has no contacts")
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # the read-only joint mapping does not pickle; rebuild from a plain dict
+        return (_rebuild_grasp, (self.id, dict(self.joint_values), self.object, self.contacts,
+                                 self.base_pose))
+
     @property
     def contact_points(self) -> FloatArray:
         """(k, 3) float, [m], world frame."""
@@ -169,3 +184,9 @@ class Grasp:
     def contact_normals(self) -> FloatArray:
         """(k, 3) float, unit, world frame, hand → object."""
         return np.array([c.normal for c in self.contacts])
+
+
+def _rebuild_grasp(grasp_id: str, joint_values: dict[str, float], obj: GraspObject,
+                   contacts: tuple[Contact, ...], base_pose: Pose) -> Grasp:
+    return Grasp(id=grasp_id, joint_values=joint_values, object=obj, contacts=contacts,
+                 base_pose=base_pose)

@@ -9,7 +9,21 @@ import numpy as np
 from underact.exceptions import GeometryError
 from underact.typed import FloatArray
 
-__all__ = ["Pose"]
+__all__ = ["Pose", "fields_equal"]
+
+
+def fields_equal(a: object, b: object) -> bool:
+    """Value equality of two dataclasses of the same type whose fields may hold arrays."""
+    if type(a) is not type(b):
+        return NotImplemented  # type: ignore[no-any-return]
+    for name in a.__dataclass_fields__:  # type: ignore[attr-defined]
+        left, right = getattr(a, name), getattr(b, name)
+        if isinstance(left, np.ndarray) or isinstance(right, np.ndarray):
+            if not np.array_equal(left, right):
+                return False
+        elif left != right:
+            return False
+    return True
 
 
 def _frozen(values: object, shape: tuple[int, ...], what: str) -> FloatArray:
@@ -23,7 +37,7 @@ def _frozen(values: object, shape: tuple[int, ...], what: str) -> FloatArray:
     return array
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class Pose:
     """Pose of a frame in the world.
 
@@ -49,6 +63,9 @@ class Pose:
         quaternion.setflags(write=False)
         object.__setattr__(self, "position", position)
         object.__setattr__(self, "quaternion", quaternion)
+
+    __eq__ = fields_equal
+    __hash__ = None  # type: ignore[assignment]
 
     @classmethod
     def identity(cls) -> Pose:
