@@ -47,10 +47,11 @@ from underact.analysis.result import EquilibriumResult, Verdict  # noqa: E402
 from underact.model.builtin import FingerSpec, planar_hand_xml  # noqa: E402
 from underact.model.grasp import Contact, Grasp, GraspObject  # noqa: E402
 from underact.model.hand import Hand  # noqa: E402
-from underact.solvers import QPBackend, make_backend  # noqa: E402
+from underact.solvers import QPBackend, available_backends, make_backend  # noqa: E402
 from underact.tolerances import DEFAULT_TOLERANCES  # noqa: E402
 
-BACKENDS = ("nnls", "piqp", "clarabel")
+BACKENDS = ("nnls", "piqp", "clarabel")  # the default --backends
+OPTIONAL_BACKENDS = ("active-set",)  # selectable; skipped with a note when not installed
 DEFAULT_BACKEND = "nnls"
 REFERENCE_BACKEND = "clarabel"
 TOTAL_TENSION_N = 20.0
@@ -840,7 +841,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--quick", action="store_true", help="short run (about 15 s)")
     parser.add_argument("--cases", nargs="+", choices=("small", "large"),
                         default=["small", "large"])
-    parser.add_argument("--backends", nargs="+", choices=BACKENDS, default=list(BACKENDS))
+    parser.add_argument("--backends", nargs="+", choices=BACKENDS + OPTIONAL_BACKENDS,
+                        default=list(BACKENDS))
     parser.add_argument("--no-cvxpy", action="store_true", help="skip the cvxpy baseline")
     parser.add_argument("--seed", type=int, default=20261213)
     parser.add_argument("--no-pin", action="store_true",
@@ -889,6 +891,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not with_cvxpy:
         print("  (cvxpy baseline skipped" + ("" if args.no_cvxpy else ": cvxpy not installed")
               + "; pip install -e '.[bench]')")
+    installed = set(available_backends())
+    missing = [name for name in args.backends if name not in installed]
+    for name in missing:
+        print(f"  (backend {name} skipped: not installed; pip install -e '.[fast]' for "
+              "active-set)")
+    args.backends = [name for name in args.backends if name in installed]
     timings, accuracy = [], []
     for case in cases:
         problems = [assemble_equilibrium_problem(**inputs) for inputs in case.assembly_inputs]

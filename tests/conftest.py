@@ -8,11 +8,13 @@ import pytest
 from underact.model.builtin import FingerSpec, planar_hand_xml
 from underact.model.hand import Hand
 
-BACKENDS = ["nnls", "piqp", "clarabel"]
+BACKENDS = ["nnls", "active-set", "piqp", "clarabel"]
 
 
 @pytest.fixture(params=BACKENDS, ids=BACKENDS)
 def backend(request: pytest.FixtureRequest) -> str:
+    if request.param == "active-set":  # optional extra: underact[fast]
+        pytest.importorskip("numba")
     return str(request.param)
 
 

@@ -1,12 +1,14 @@
 """QP backends behind one protocol; loaded lazily by name.
 
-========== ============================================ ==================================
-name       method                                       role
-========== ============================================ ==================================
-``nnls``   weighted Lawson–Hanson NNLS + phase-1 proof  default (fastest, see bench/)
-``piqp``   dense proximal interior point                exact small-QP solver
-``clarabel`` conic interior point on the lifted form    reference / second opinion
-========== ============================================ ==================================
+============== ============================================ ==================================
+name           method                                       role
+============== ============================================ ==================================
+``nnls``       weighted Lawson–Hanson NNLS + phase-1 proof  default (fast, see bench/)
+``active-set`` exact two-phase active set (numba kernel)    optional, faster and exact;
+               with ``nnls`` as fallback                    ``pip install 'underact[fast]'``
+``piqp``       dense proximal interior point                exact small-QP solver
+``clarabel``   conic interior point on the lifted form      reference / second opinion
+============== ============================================ ==================================
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ __all__ = [
 # name -> (module with the adapter, the third-party module it needs, pip requirement)
 BACKENDS: dict[str, tuple[str, str, str]] = {
     "nnls": ("underact.solvers.nnls_backend", "scipy", "scipy"),
+    "active-set": ("underact.solvers.active_set_backend", "numba", "underact[fast]"),
     "piqp": ("underact.solvers.piqp_backend", "piqp", "piqp"),
     "clarabel": ("underact.solvers.clarabel_backend", "clarabel", "clarabel"),
 }
@@ -73,12 +76,14 @@ def make_backend(name: str, *, tolerances: Tolerances = DEFAULT_TOLERANCES) -> Q
         importlib.import_module(needed)
     except ImportError as err:
         raise SolverNotAvailable(
-            f"QP backend {name!r} needs {needed!r} (pip install {requirement}); "
+            f"QP backend {name!r} needs {needed!r} (pip install '{requirement}'); "
             f"installed backends: {format_choices(available_backends())}"
         ) from err
     module = importlib.import_module(module_name)
     if name == "nnls":
         backend: QPBackend = module.NNLSBackend(penalty_weight=tolerances.penalty_weight)
+    elif name == "active-set":
+        backend = module.ActiveSetBackend(penalty_weight=tolerances.penalty_weight)
     elif name == "piqp":
         backend = module.PIQPBackend()
     else:

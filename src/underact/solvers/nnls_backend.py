@@ -39,6 +39,9 @@ __all__ = ["NNLSBackend", "phase1_certificate", "polish_on_support"]
 
 
 _GESV = scipy.linalg.get_lapack_funcs("gesv", dtype=np.float64)
+_POLISH_ROUNDS = 5
+_SUPPORT_GAP = 1e-9  # relative objective excess accepted after dropping variables
+_EXACT_EQUALITY = 1e-13  # scaled equality residual below which the weighted x is exact enough
 
 
 def _nnls(matrix: FloatArray, rhs: FloatArray) -> FloatArray | None:
@@ -61,7 +64,8 @@ def phase1_certificate(problem: NonnegativeQP) -> FloatArray | None:
     return normalise_certificate(problem, y)
 
 
-def polish_on_support(problem: NonnegativeQP, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+def polish_on_support(problem: NonnegativeQP, x: FloatArray, *,
+                      rank_revealing: bool = False) -> tuple[FloatArray, FloatArray]:
     """Exact ``min ½|Mz|² s.t. Az = b`` with z zero off the support of x (KKT solve).
 
     Returns
@@ -81,12 +85,35 @@ def polish_on_support(problem: NonnegativeQP, x: FloatArray) -> tuple[FloatArray
     kkt[s:, :s] = a_s
     rhs = np.zeros(s + q)
     rhs[s:] = problem.equality_rhs
-    _, _, solution, info = _GESV(kkt, rhs)  # LAPACK directly: 2x cheaper than np.linalg.solve
-    if info != 0:  # singular KKT (dependent rows or free directions): least squares
+    info = 1
+    if not rank_revealing:
+        _, _, solution, info = _GESV(kkt, rhs)  # LAPACK LU: 2x cheaper than np.linalg.solve
+    if info != 0:
+        # singular KKT (dependent joint rows, free directions): rank-revealing least squares
         solution = scipy.linalg.lstsq(kkt, rhs, lapack_driver="gelsy", check_finite=False)[0]
     z = np.zeros_like(x)
     z[support] = solution[:s]
     return z, solution[s:]
+
+
+def _polish_interior_point(problem: NonnegativeQP, solution: QPSolution) -> QPSolution:
+    """Sharpen an interior-point optimum (accurate to ~1e-6) by the exact polish on its support.
+
+    Interior-point iterates keep every variable slightly positive, so the support is read with a
+    relative threshold; the polished point replaces the original only if it is legal and no
+    worse.
+    """
+    x = solution.x
+    support = np.where(x > 1e-9 * max(float(x.max(initial=0.0)), 1e-300), x, 0.0)
+    z, nu = polish_on_support(problem, support)
+    objective = problem.objective_matrix
+    if (np.all(np.isfinite(z)) and float(z.min()) >= -problem.feasibility_tol
+            and equality_violation(problem, np.maximum(z, 0.0)) <= problem.feasibility_tol
+            and float(np.sum((objective @ np.maximum(z, 0.0)) ** 2))
+            <= float(np.sum((objective @ x) ** 2)) * (1 + 1e-12) + 1e-30):
+        return QPSolution(report=solution.report, x=np.maximum(z, 0.0), multipliers=nu,
+                          certificate=solution.certificate)
+    return solution
 
 
 class NNLSBackend:
@@ -122,12 +149,34 @@ class NNLSBackend:
     @staticmethod
     def _legal_point(problem: NonnegativeQP,
                      x: FloatArray) -> tuple[FloatArray, FloatArray, str] | None:
-        """The polished point if it is legal, else x if it is, else None."""
-        z, nu = polish_on_support(problem, x)
-        if (np.all(np.isfinite(z)) and float(z.min()) >= -problem.feasibility_tol
-                and equality_violation(problem, z) <= problem.feasibility_tol):
-            return np.maximum(z, 0.0), nu, "weighted nnls + polish"
-        if equality_violation(problem, x) <= problem.feasibility_tol:
+        """The polished point if it is legal and trustworthy, else None (go exact).
+
+        The polish on supp(x) is exact when the support is right. When it comes out negative,
+        the variables that turned negative are dropped and the polish repeated (a few rounds);
+        such a point is accepted only if its objective does not exceed the weighted one's by
+        more than ``_SUPPORT_GAP`` (the weighted optimum is within rounding of the true one, so a
+        much worse objective means a wrong support). The weighted x itself is accepted only if
+        it meets the equalities to ``_EXACT_EQUALITY``: a looser x can be 1e-4 off in objective.
+        """
+        weighted = float(np.sum((problem.objective_matrix @ x) ** 2))
+        support = x
+        for round_ in range(_POLISH_ROUNDS):
+            # round 0 by LU, then rank-revealing (dependent joint rows make the KKT singular)
+            z, nu = polish_on_support(problem, support, rank_revealing=round_ > 0)
+            if not np.all(np.isfinite(z)):
+                break
+            if float(z.min()) >= -problem.feasibility_tol:
+                z = np.maximum(z, 0.0)
+                value = float(np.sum((problem.objective_matrix @ z) ** 2))
+                if equality_violation(problem, z) <= problem.feasibility_tol and (
+                        round_ <= 1 or value <= weighted * (1 + _SUPPORT_GAP) + 1e-24):
+                    return z, nu, "weighted nnls + polish"
+                if round_ > 0:
+                    break
+                continue  # an LU answer that fails: try the rank-revealing solve first
+            if round_ > 0:
+                support = np.where(z > 0.0, support, 0.0)
+        if equality_violation(problem, x) <= _EXACT_EQUALITY:
             return x, np.full(problem.equality_rhs.shape, np.nan), "weighted nnls"
         return None
 
@@ -139,6 +188,8 @@ class NNLSBackend:
         exact = PIQPBackend().solve(problem)
         if not exact.report.status.is_answer:
             exact = ClarabelBackend().solve(problem)
+        if exact.report.status is SolverStatus.OPTIMAL:
+            exact = _polish_interior_point(problem, exact)
         report = SolverReport(
             backend=self.name,
             status=exact.report.status,
