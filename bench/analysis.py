@@ -414,11 +414,11 @@ def _full_pipeline(case: Case, backend: QPBackend) -> Callable[[Grasp], object]:
 BATCH = 50  # grasps per analyze_grasps call in the batch row
 
 
-def _batch_pipeline(case: Case) -> Callable[[Sequence[Grasp]], object]:
+def _batch_pipeline(case: Case, backend: str) -> Callable[[Sequence[Grasp]], object]:
     hand, actuation = case.hand, case.actuation
 
     def call(grasps: Sequence[Grasp]) -> object:
-        return underact.analyze_grasps(hand, grasps, actuation=actuation,
+        return underact.analyze_grasps(hand, grasps, actuation=actuation, backend=backend,
                                        friction_edges=FRICTION_EDGES, chunk_size=BATCH)
     return call
 
@@ -447,8 +447,9 @@ def time_case(case: Case, *, seconds: float, repeats: int, backends: Sequence[st
     if DEFAULT_BACKEND in instances:
         plans.append((f"full pipeline ({DEFAULT_BACKEND})",
                       _full_pipeline(case, instances[DEFAULT_BACKEND]), case.grasps))
-        if batches:
-            plans.append((f"batch pipeline ({DEFAULT_BACKEND}, x{BATCH})", _batch_pipeline(case),
+    for name in instances:
+        if batches and name in (DEFAULT_BACKEND, "active-set"):
+            plans.append((f"batch pipeline ({name}, x{BATCH})", _batch_pipeline(case, name),
                           batches))
     plans.append(("assembly only", _assembly_only, case.assembly_inputs))
     for name, instance in instances.items():
@@ -786,7 +787,11 @@ def _speed_lines(timings: Sequence[Timing]) -> list[str]:
     full = _rate(timings, "small", f"full pipeline ({DEFAULT_BACKEND})")
     batch_method = f"batch pipeline ({DEFAULT_BACKEND}, x{BATCH})"
     batch = _rate(timings, "small", batch_method)
-    lines = [
+    fast = _rate(timings, "small", f"batch pipeline (active-set, x{BATCH})")
+    lines = [] if fast is None else [
+        f"{_mark(fast >= TARGET_RATE_SMALL)}  small, batch pipeline (active-set, x{BATCH}), "
+        f"optional underact[fast]: {fast:.0f}/s >= {TARGET_RATE_SMALL:.0f}/s per core"]
+    lines += [
         f"{_mark(None if batch is None else batch >= TARGET_RATE_SMALL)}  small, {batch_method} "
         f"(kinematics + assembly + solve + results): {batch or math.nan:.0f}/s >= "
         f"{TARGET_RATE_SMALL:.0f}/s per core",
