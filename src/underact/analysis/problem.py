@@ -245,9 +245,8 @@ class _GraspPart:
     def of(cls, grasp: Grasp) -> _GraspPart:
         contacts = grasp.contacts
         return cls(grasp.id, tuple(c.body for c in contacts), grasp.contact_points,
-                   grasp.contact_normals, np.array([c.mu for c in contacts]),
-                   np.array([c.torsional_mu for c in contacts]), grasp.object.center_of_mass,
-                   grasp.object.rho)
+                   grasp.contact_normals, grasp.contact_mu, grasp.contact_torsional_mu,
+                   grasp.object.center_of_mass, grasp.object.rho)
 
 
 def _assemble(parts: Sequence[_GraspPart], kinematics: Sequence[HandKinematics],

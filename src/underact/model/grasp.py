@@ -154,6 +154,7 @@ class Grasp:
     object: GraspObject
     contacts: tuple[Contact, ...]
     base_pose: Pose = field(default_factory=Pose.identity)
+    _arrays: tuple[FloatArray, ...] = field(init=False, repr=False, default=())
 
     __eq__ = fields_equal
     __hash__ = None  # type: ignore[assignment]
@@ -169,6 +170,13 @@ class Grasp:
         object.__setattr__(self, "contacts", tuple(self.contacts))
         if not self.contacts:
             raise ProblemDefinitionError(f"grasp {self.id!r} has no contacts")
+        arrays = (np.array([c.point for c in self.contacts]),
+                  np.array([c.normal for c in self.contacts]),
+                  np.array([c.mu for c in self.contacts]),
+                  np.array([c.torsional_mu for c in self.contacts]))
+        for array in arrays:
+            array.setflags(write=False)
+        object.__setattr__(self, "_arrays", arrays)
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         # the read-only joint mapping does not pickle; rebuild from a plain dict
@@ -177,13 +185,23 @@ class Grasp:
 
     @property
     def contact_points(self) -> FloatArray:
-        """(k, 3) float, [m], world frame."""
-        return np.array([c.point for c in self.contacts])
+        """(k, 3) float, [m], world frame, read-only."""
+        return self._arrays[0]
 
     @property
     def contact_normals(self) -> FloatArray:
-        """(k, 3) float, unit, world frame, hand → object."""
-        return np.array([c.normal for c in self.contacts])
+        """(k, 3) float, unit, world frame, hand → object, read-only."""
+        return self._arrays[1]
+
+    @property
+    def contact_mu(self) -> FloatArray:
+        """(k,) float: Coulomb coefficients, read-only."""
+        return self._arrays[2]
+
+    @property
+    def contact_torsional_mu(self) -> FloatArray:
+        """(k,) float, [m]: soft-finger torsion coefficients (0 for point contacts), read-only."""
+        return self._arrays[3]
 
 
 def _rebuild_grasp(grasp_id: str, joint_values: dict[str, float], obj: GraspObject,

@@ -131,6 +131,8 @@ class Hand:
         self._stiffness = _read_only(np.array(model.jnt_stiffness, dtype=float))
         self._rest = _read_only(np.array(model.qpos_spring, dtype=float))
         self._tendon_pattern = self._sparse_tendon_pattern()
+        self._views = _MuJoCoViews(model.body_pos, model.body_quat, self._data.qpos,
+                                   self._data.ten_J)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -370,17 +372,18 @@ class Hand:
         q = np.asarray(joint_values, dtype=float)
         if q.shape != (model.nv,):
             raise ModelError(f"joint_values must have shape ({model.nv},), got {q.shape}")
-        body_ids = [self.body_id(name) for name in contact_bodies]
-        model.body_pos[self._base_id] = base_pose.position
-        model.body_quat[self._base_id] = base_pose.quaternion
-        data.qpos[:] = q
+        body_ids = [self._body_ids.get(name) or self.body_id(name) for name in contact_bodies]
+        views = self._views  # MuJoCo's arrays, wrapped once (each attribute access re-wraps)
+        views.body_pos[self._base_id] = base_pose.position
+        views.body_quat[self._base_id] = base_pose.quaternion
+        views.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         mujoco.mj_tendon(model, data)
+        points = np.asarray(contact_points, dtype=float)
         jacobians = np.zeros((len(body_ids), 6, model.nv))
-        for k, (body, point) in enumerate(zip(body_ids, contact_points, strict=True)):
-            mujoco.mj_jac(model, data, jacobians[k, :3], jacobians[k, 3:],
-                          np.asarray(point, dtype=float), body)
+        for k, body in enumerate(body_ids):
+            mujoco.mj_jac(model, data, jacobians[k, :3], jacobians[k, 3:], points[k], body)
         return HandKinematics(
             joint_values=q.copy(),
             tendon_jacobian=self._dense_tendon_jacobian(),
@@ -393,7 +396,7 @@ class Hand:
     def _dense_tendon_jacobian(self) -> FloatArray:
         """(n_tendon, nv) from MuJoCo's sparse ``ten_J`` (rownnz/rowadr/colind on the model)."""
         model = self._model
-        values = np.asarray(self._data.ten_J).ravel()
+        values = np.asarray(self._views.ten_j).ravel()
         if self._tendon_pattern is None:  # MuJoCo < 3.3 stores ten_J dense
             return values.reshape(model.ntendon, model.nv).copy()
         rows, columns, flat = self._tendon_pattern
@@ -411,6 +414,16 @@ class Hand:
         offsets = np.arange(rows.size) - np.repeat(np.cumsum(nnz) - nnz, nnz)
         flat = np.repeat(np.asarray(model.ten_J_rowadr), nnz) + offsets
         return rows, np.asarray(model.ten_J_colind)[flat], flat
+
+
+@dataclass(frozen=True, slots=True)
+class _MuJoCoViews:
+    """numpy views of the MuJoCo buffers the kinematics writes and reads."""
+
+    body_pos: FloatArray
+    body_quat: FloatArray
+    qpos: FloatArray
+    ten_j: FloatArray
 
 
 def _read_only(array: FloatArray) -> FloatArray:

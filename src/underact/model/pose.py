@@ -17,6 +17,8 @@ def fields_equal(a: object, b: object) -> bool:
     if type(a) is not type(b):
         return NotImplemented  # type: ignore[no-any-return]
     for name in a.__dataclass_fields__:  # type: ignore[attr-defined]
+        if name.startswith("_"):  # derived caches
+            continue
         left, right = getattr(a, name), getattr(b, name)
         if isinstance(left, np.ndarray) or isinstance(right, np.ndarray):
             if not np.array_equal(left, right):

@@ -127,7 +127,7 @@ class NonnegativeQP:
         if self.equality_rhs.shape != (q_n[0],):
             raise ProblemDefinitionError(f"b {self.equality_rhs.shape} must be ({q_n[0]},)")
         for name in ("objective_matrix", "equality_matrix", "equality_rhs"):
-            if not math.isfinite(float(np.sum(getattr(self, name)))):  # one pass, NaN-proof
+            if not math.isfinite(float(getattr(self, name).sum())):  # one pass, NaN-proof
                 raise ProblemDefinitionError(f"{name} contains NaN or inf")
 
     @property
