@@ -66,7 +66,9 @@ def analyze(
     tendon_force: TendonForce = None,
     total_tension: TotalOption = None,
     tension_bounds: BoundsOption = None,
-    backend: Annotated[str, typer.Option(help="QP backend: nnls | piqp | clarabel.")] = "nnls",
+    backend: Annotated[str, typer.Option(
+        help="QP backend: nnls (default) | active-set (fastest; pip install 'underact[fast]') "
+             "| piqp | clarabel.")] = "nnls",
     friction_edges: Annotated[int, typer.Option(min=3, help="Edges per friction cone.")] = 8,
     as_json: JsonOption = False,
     out: Annotated[Path | None, typer.Option(
