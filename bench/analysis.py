@@ -47,12 +47,17 @@ from underact.analysis.result import EquilibriumResult, Verdict  # noqa: E402
 from underact.model.builtin import FingerSpec, planar_hand_xml  # noqa: E402
 from underact.model.grasp import Contact, Grasp, GraspObject  # noqa: E402
 from underact.model.hand import Hand  # noqa: E402
-from underact.solvers import QPBackend, available_backends, make_backend  # noqa: E402
+from underact.solvers import (  # noqa: E402
+    QPBackend,
+    available_backends,
+    make_backend,
+    resolve_backend_name,
+)
 from underact.tolerances import DEFAULT_TOLERANCES  # noqa: E402
 
-BACKENDS = ("nnls", "piqp", "clarabel")  # the default --backends
-OPTIONAL_BACKENDS = ("active-set",)  # selectable; skipped with a note when not installed
-DEFAULT_BACKEND = "nnls"
+BACKENDS = ("active-set", "nnls", "piqp", "clarabel")  # the default --backends
+OPTIONAL_BACKENDS = ("active-set",)  # skipped with a note when numba does not import
+DEFAULT_BACKEND = resolve_backend_name("auto")  # what underact uses when not told
 REFERENCE_BACKEND = "clarabel"
 TOTAL_TENSION_N = 20.0
 MU = 0.5
@@ -448,7 +453,7 @@ def time_case(case: Case, *, seconds: float, repeats: int, backends: Sequence[st
         plans.append((f"full pipeline ({DEFAULT_BACKEND})",
                       _full_pipeline(case, instances[DEFAULT_BACKEND]), case.grasps))
     for name in instances:
-        if batches and name in (DEFAULT_BACKEND, "active-set"):
+        if batches and name in (DEFAULT_BACKEND, "active-set", "nnls"):
             plans.append((f"batch pipeline ({name}, x{BATCH})", _batch_pipeline(case, name),
                           batches))
     plans.append(("assembly only", _assembly_only, case.assembly_inputs))
@@ -787,10 +792,11 @@ def _speed_lines(timings: Sequence[Timing]) -> list[str]:
     full = _rate(timings, "small", f"full pipeline ({DEFAULT_BACKEND})")
     batch_method = f"batch pipeline ({DEFAULT_BACKEND}, x{BATCH})"
     batch = _rate(timings, "small", batch_method)
-    fast = _rate(timings, "small", f"batch pipeline (active-set, x{BATCH})")
-    lines = [] if fast is None else [
-        f"{_mark(fast >= TARGET_RATE_SMALL)}  small, batch pipeline (active-set, x{BATCH}), "
-        f"optional underact[fast]: {fast:.0f}/s >= {TARGET_RATE_SMALL:.0f}/s per core"]
+    other = "nnls" if DEFAULT_BACKEND != "nnls" else "active-set"
+    alternative = _rate(timings, "small", f"batch pipeline ({other}, x{BATCH})")
+    lines = [] if alternative is None else [
+        f"{_mark(alternative >= TARGET_RATE_SMALL)}  small, batch pipeline ({other}, x{BATCH}), "
+        f"not the default (informative): {alternative:.0f}/s >= {TARGET_RATE_SMALL:.0f}/s"]
     lines += [
         f"{_mark(None if batch is None else batch >= TARGET_RATE_SMALL)}  small, {batch_method} "
         f"(kinematics + assembly + solve + results): {batch or math.nan:.0f}/s >= "
@@ -846,7 +852,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--quick", action="store_true", help="short run (about 15 s)")
     parser.add_argument("--cases", nargs="+", choices=("small", "large"),
                         default=["small", "large"])
-    parser.add_argument("--backends", nargs="+", choices=BACKENDS + OPTIONAL_BACKENDS,
+    parser.add_argument("--backends", nargs="+", choices=BACKENDS,
                         default=list(BACKENDS))
     parser.add_argument("--no-cvxpy", action="store_true", help="skip the cvxpy baseline")
     parser.add_argument("--seed", type=int, default=20261213)
@@ -899,8 +905,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     installed = set(available_backends())
     missing = [name for name in args.backends if name not in installed]
     for name in missing:
-        print(f"  (backend {name} skipped: not installed; pip install -e '.[fast]' for "
-              "active-set)")
+        print(f"  (backend {name} skipped: not installed; active-set needs numba)")
     args.backends = [name for name in args.backends if name in installed]
     timings, accuracy = [], []
     for case in cases:

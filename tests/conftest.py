@@ -13,7 +13,7 @@ BACKENDS = ["nnls", "active-set", "piqp", "clarabel"]
 
 @pytest.fixture(params=BACKENDS, ids=BACKENDS)
 def backend(request: pytest.FixtureRequest) -> str:
-    if request.param == "active-set":  # optional extra: underact[fast]
+    if request.param == "active-set":  # numba-backed; skip where numba does not import
         pytest.importorskip("numba")
     return str(request.param)
 

@@ -131,7 +131,10 @@ def test_demo_json_has_the_documented_shape(runner: CliRunner, tmp_path: Path) -
         # demo pulls `hand` with 20 N; tendon i carries ratio_i × 20 N
         assert entry["tendon_tensions"] == pytest.approx({t: 20.0 * r for t, r in
                                                           ratios.items()})
-        assert entry["solver"] == "nnls"
+        # the demo uses the default backend: the fastest installed exact one
+        from underact.solvers import resolve_backend_name
+
+        assert entry["solver"] == resolve_backend_name("auto")
 
 
 def test_demo_json_residuals_match_the_contact_forces(runner: CliRunner, tmp_path: Path) -> None:

@@ -174,10 +174,14 @@ def test_objective_with_more_than_six_rows_falls_back(active_set):
     np.testing.assert_allclose(solution.x, [0.5, 0.5], rtol=0, atol=1e-12)
 
 
-def test_missing_numba_names_the_extra(monkeypatch: pytest.MonkeyPatch):
+def test_missing_numba_is_named_and_auto_falls_back(monkeypatch: pytest.MonkeyPatch):
+    from underact.solvers import resolve_backend_name
+
     monkeypatch.setitem(sys.modules, "numba", None)  # makes `import numba` raise ImportError
-    with pytest.raises(SolverNotAvailable, match=r"pip install 'underact\[fast\]'"):
+    with pytest.raises(SolverNotAvailable, match=r"pip install 'numba'"):
         make_backend("active-set")
+    assert resolve_backend_name("auto") == "nnls"
+    assert make_backend("auto").name == "nnls"
 
 
 # --------------------------------------------------------------------------- random instances

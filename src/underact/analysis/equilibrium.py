@@ -16,7 +16,7 @@ from underact.analysis.result import EquilibriumResult, Verdict, build_result, b
 from underact.exceptions import SolverError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
-from underact.solvers import QPBackend, QPSolution, make_backend
+from underact.solvers import DEFAULT_BACKEND, QPBackend, QPSolution, make_backend
 from underact.solvers.presolve import solve_with_presolve
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 
@@ -28,7 +28,7 @@ OnFailure = Literal["raise", "record"]
 def solve_equilibrium_problem(
     problem: EquilibriumProblem,
     *,
-    backend: str | QPBackend = "nnls",
+    backend: str | QPBackend = DEFAULT_BACKEND,
     on_failure: OnFailure = "raise",
 ) -> EquilibriumResult:
     """Solve a built problem.
@@ -38,7 +38,8 @@ def solve_equilibrium_problem(
     problem
         From :func:`~underact.analysis.problem.build_equilibrium_problem`.
     backend
-        Backend name (``"nnls"``, ``"piqp"``, ``"clarabel"``) or an instance.
+        Backend name (``"auto"``, ``"active-set"``, ``"nnls"``, ``"piqp"``, ``"clarabel"``;
+        see :mod:`underact.solvers`) or an instance.
     on_failure
         ``"raise"``: a solver that gives no answer raises :class:`SolverError`;
         ``"record"``: it yields a result with verdict ``indeterminate`` (for batch runs).
@@ -79,7 +80,7 @@ def analyze_grasp(
     grasp: Grasp,
     *,
     actuation: ActuationMode,
-    backend: str | QPBackend = "nnls",
+    backend: str | QPBackend = DEFAULT_BACKEND,
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
     on_failure: OnFailure = "raise",
@@ -105,7 +106,7 @@ def analyze_grasps(
     grasps: Iterable[Grasp],
     *,
     actuation: ActuationMode,
-    backend: str = "nnls",
+    backend: str = DEFAULT_BACKEND,
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
     on_failure: OnFailure = "record",

@@ -67,8 +67,8 @@ def analyze(
     total_tension: TotalOption = None,
     tension_bounds: BoundsOption = None,
     backend: Annotated[str, typer.Option(
-        help="QP backend: nnls (default) | active-set (fastest; pip install 'underact[fast]') "
-             "| piqp | clarabel.")] = "nnls",
+        help="QP backend: auto (active-set if numba imports, else nnls) | active-set | nnls | "
+             "piqp | clarabel.")] = "auto",
     friction_edges: Annotated[int, typer.Option(min=3, help="Edges per friction cone.")] = 8,
     as_json: JsonOption = False,
     out: Annotated[Path | None, typer.Option(
@@ -117,7 +117,7 @@ def demo(
                 f"wrote {hand_path} and {grasps_path}; analysing with "
                 f"--tendon-force hand={DEMO_TENSION_N:g}")
         return _analyze_files(hand_path, grasps_path,
-                              actuation=GivenTension({"hand": DEMO_TENSION_N}), backend="nnls",
+                              actuation=GivenTension({"hand": DEMO_TENSION_N}), backend="auto",
                               friction_edges=8, as_json=as_json, out=None, details=False,
                               fail_on_unstable=False)
 
@@ -163,6 +163,7 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
     grasp_set = load_grasps(grasps_file)
     hand_model = Hand.from_file(hand_file)
     _warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    _prepare_backend(backend)
     with progress_bar(len(grasp_set), "analysing grasps") as advance:
         results = analyze_grasps(hand_model, grasp_set.grasps, actuation=actuation,
                                  backend=backend, friction_edges=friction_edges,
@@ -204,6 +205,19 @@ def _warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path
             f"[yellow]warning:[/] {grasps_file} records hand sha256 {recorded[:12]}…, but "
             f"{hand_file} has {sha256_file(hand_file)[:12]}…: the grasps were made for another "
             "version of the hand", highlight=False)
+
+
+def _prepare_backend(backend: str) -> None:
+    """Compile/load the active-set kernel under a visible status (slow only once per install)."""
+    from underact.solvers import resolve_backend_name
+
+    if resolve_backend_name(backend) != "active-set":
+        return
+    from underact.solvers.active_set_backend import warm_up
+
+    with Console(stderr=True).status("loading the QP kernel (compiled once per install, "
+                                     "about 15 s)"):
+        warm_up()
 
 
 def _make_folder(folder: Path) -> None:

@@ -3,9 +3,10 @@
 ============== ============================================ ==================================
 name           method                                       role
 ============== ============================================ ==================================
-``nnls``       weighted Lawson–Hanson NNLS + phase-1 proof  default (fast, see bench/)
-``active-set`` exact two-phase active set (numba kernel)    optional, faster and exact;
-               with ``nnls`` as fallback                    ``pip install 'underact[fast]'``
+``auto``       ``active-set`` where numba imports, else ``nnls``  the default
+``active-set`` exact two-phase active set (numba kernel)    fastest, exact (bench/); compiles
+               with ``nnls`` as fallback                    once per install (~15 s, cached)
+``nnls``       weighted Lawson–Hanson NNLS + exact polish   pure scipy; fallback of active-set
 ``piqp``       dense proximal interior point                exact small-QP solver
 ``clarabel``   conic interior point on the lifted form      reference / second opinion
 ============== ============================================ ==================================
@@ -28,6 +29,7 @@ from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 
 __all__ = [
     "BACKENDS",
+    "DEFAULT_BACKEND",
     "NonnegativeQP",
     "QPBackend",
     "QPSolution",
@@ -36,12 +38,13 @@ __all__ = [
     "available_backends",
     "check_farkas_certificate",
     "make_backend",
+    "resolve_backend_name",
 ]
 
 # name -> (module with the adapter, the third-party module it needs, pip requirement)
 BACKENDS: dict[str, tuple[str, str, str]] = {
     "nnls": ("underact.solvers.nnls_backend", "scipy", "scipy"),
-    "active-set": ("underact.solvers.active_set_backend", "numba", "underact[fast]"),
+    "active-set": ("underact.solvers.active_set_backend", "numba", "numba"),
     "piqp": ("underact.solvers.piqp_backend", "piqp", "piqp"),
     "clarabel": ("underact.solvers.clarabel_backend", "clarabel", "clarabel"),
 }
@@ -59,17 +62,28 @@ def available_backends() -> list[str]:
     return found
 
 
+DEFAULT_BACKEND = "auto"
+
+
+def resolve_backend_name(name: str) -> str:
+    """``"auto"`` → ``"active-set"`` when numba imports, else ``"nnls"``; other names as given."""
+    if name != "auto":
+        return name
+    return "active-set" if "active-set" in available_backends() else "nnls"
+
+
 def make_backend(name: str, *, tolerances: Tolerances = DEFAULT_TOLERANCES) -> QPBackend:
-    """Instantiate a backend by name.
+    """Instantiate a backend by name (``"auto"`` picks the fastest installed exact backend).
 
     Raises
     ------
     SolverNotAvailable
         Unknown name, or its solver package is not installed.
     """
+    name = resolve_backend_name(name)
     if name not in BACKENDS:
         raise SolverNotAvailable(
-            f"unknown QP backend {name!r}; valid names: {format_choices(BACKENDS)}"
+            f"unknown QP backend {name!r}; valid names: {format_choices([*BACKENDS, 'auto'])}"
         )
     module_name, needed, requirement = BACKENDS[name]
     try:

@@ -20,8 +20,9 @@ Givens-updated factorisations. Its answers are mapped as follows:
   by :class:`~underact.solvers.nnls_backend.NNLSBackend`, and the report's ``raw_status`` and
   ``message`` say so.
 
-Needs numba (``pip install 'underact[fast]'``). The kernel is compiled on the first solve of a
-process, or loaded from numba's on-disk cache (``cache=True``).
+Needs numba (a dependency of underact). The kernel is compiled on the first solve after an
+install (about 15 s) and then loaded from numba's on-disk cache (``cache=True``, ~0.3 s); call
+:func:`warm_up` to pay that up front.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from underact.solvers.base import (
 from underact.solvers.nnls_backend import NNLSBackend
 from underact.typed import FloatArray, IntArray
 
-__all__ = ["ActiveSetBackend"]
+__all__ = ["ActiveSetBackend", "warm_up"]
 
 _RANK_REL = 1e-10  # a row is dependent when its pivot is below this × the largest pivot
 
@@ -58,6 +59,14 @@ def _independent_rows(a: FloatArray) -> IntArray:
     diagonal = np.abs(np.diag(r))
     rank = int(np.count_nonzero(diagonal > _RANK_REL * diagonal[0]))
     return np.sort(pivots[:rank]).astype(np.intp)
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) the kernel by solving a two-variable problem."""
+    problem = NonnegativeQP(objective_matrix=np.array([[1.0, -1.0]]),
+                            equality_matrix=np.array([[1.0, 1.0]]), equality_rhs=np.array([1.0]),
+                            feasibility_tol=1e-9)
+    ActiveSetBackend(penalty_weight=1e6).solve(problem)
 
 
 class ActiveSetBackend:
