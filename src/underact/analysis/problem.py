@@ -393,7 +393,8 @@ def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
     own = layout.of_grasp(b)
     width = own.limit.stop
     tolerances = context.tolerances
-    # copies, so that a kept problem does not keep its whole batch's tensors alive
+    # copies of the padded tensors (a view would keep the whole padded batch alive); the other
+    # arrays are views of unpadded batch arrays, which cost no more memory than copies
     qp = NonnegativeQP(objective_matrix=objective[b, :, :width].copy(),
                        equality_matrix=equality[b, :, :width].copy(), equality_rhs=rhs[b].copy(),
                        feasibility_tol=tolerances.feasibility_rel,
@@ -402,11 +403,11 @@ def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
     reactions = slice(limits.start[b], limits.start[b + 1])
     return EquilibriumProblem(
         grasp_id=part.id, qp=qp, mode=blocks.mode, actuation_scale=scale,
-        joint_row_length=row_length.copy(), layout=own, actuator_offset=blocks.offset,
+        joint_row_length=row_length, layout=own, actuator_offset=blocks.offset,
         tendon_ratio=context.tendon_ratio, limit_joint=limits.joint[reactions],
-        limit_sign=limits.sign[reactions], generators=maps.generators[columns].copy(),
+        limit_sign=limits.sign[reactions], generators=maps.generators[columns],
         contact_index=maps.contact_index[columns] - contacts.start,
-        contact_points=part.points, contact_normals=maps.normals[contacts].copy(),
+        contact_points=part.points, contact_normals=maps.normals[contacts],
         object_center=np.asarray(part.center, dtype=float), rho=float(part.rho),
         contact_bodies=part.bodies, joint_names=joint_names, tendon_names=tendon_names,
         actuator_names=actuator_names, tolerances=tolerances)

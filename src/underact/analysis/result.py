@@ -324,14 +324,13 @@ def _result(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
                                 + (residual_torque @ residual_torque) / problem.rho**2))
     return EquilibriumResult(
         grasp_id=problem.grasp_id, verdict=verdict, solver=solution.report,
-        contact_bodies=problem.contact_bodies, contact_forces=contacts.forces[own].copy(),
-        normal_forces=contacts.normal[own].copy(),
-        tangential_forces=contacts.tangential[own].copy(),
-        torsional_moments=contacts.torsion[own].copy(),
+        contact_bodies=problem.contact_bodies, contact_forces=contacts.forces[own],
+        normal_forces=contacts.normal[own], tangential_forces=contacts.tangential[own],
+        torsional_moments=contacts.torsion[own],
         actuator_names=problem.actuator_names, actuator_forces=actuators,
         tendon_names=problem.tendon_names, tendon_tensions=problem.tendon_ratio @ actuators,
         joint_names=problem.joint_names, limit_torques=limits,
-        residual_force=residual_force.copy(), residual_torque=residual_torque.copy(),
+        residual_force=residual_force, residual_torque=residual_torque,
         residual_norm=wrench_norm, actuation_scale=problem.actuation_scale,
         objective=wrench_norm**2, infeasibility_margin=margin, certified_force_bound=bound, x=x,
         multipliers=solution.multipliers, certificate=solution.certificate, problem=problem)

@@ -28,7 +28,7 @@ __all__ = ["solve_with_presolve"]
 def solve_with_presolve(backend: QPBackend, problem: NonnegativeQP) -> QPSolution:
     """Handle empty rows, then hand the rest to ``backend``."""
     a, b = problem.equality_matrix, problem.equality_rhs
-    empty = ~np.any(a, axis=1)
+    empty = ~a.any(axis=1)
     if not empty.any():
         return backend.solve(problem)
     start = time.perf_counter()
