@@ -241,7 +241,8 @@ def _verdict(problem: EquilibriumProblem, solution: QPSolution,
     """(verdict, infeasibility margin, certified force bound) of one verified solution."""
     status = solution.report.status
     if status is SolverStatus.OPTIMAL:
-        norm = float(np.linalg.norm(problem.qp.objective_matrix @ x)) * problem.actuation_scale
+        wrench = problem.qp.objective_matrix @ x
+        norm = math.sqrt(float(wrench @ wrench)) * problem.actuation_scale
         threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
         return (Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED), 0.0, 0.0
     if status is SolverStatus.INFEASIBLE:
@@ -292,9 +293,9 @@ def _verified(problem: EquilibriumProblem, solution: QPSolution) -> QPSolution:
     reason = ""
     if report.status is SolverStatus.OPTIMAL:
         x = solution.x
-        if x.shape != (qp.num_variables,) or not np.all(np.isfinite(x)):
+        if x.shape != (qp.num_variables,) or not math.isfinite(float(x.sum())):
             reason = "optimal claim without a finite solution vector"
-        elif float(x.min(initial=0.0)) < -qp.feasibility_tol:
+        elif x.size and float(x.min()) < -qp.feasibility_tol:
             reason = "optimal claim with negative amplitudes"
         elif equality_violation(qp, x) > qp.feasibility_tol:
             reason = "optimal claim that violates joint equilibrium"

@@ -219,7 +219,8 @@ def normalise_certificate(problem: NonnegativeQP, y: FloatArray) -> FloatArray:
 
 def equality_violation(problem: NonnegativeQP, x: FloatArray) -> float:
     """``max|A x − b|`` in the problem's scaled units."""
-    return float(np.max(np.abs(problem.equality_matrix @ x - problem.equality_rhs), initial=0.0))
+    residual = problem.equality_matrix @ x - problem.equality_rhs
+    return float(np.abs(residual).max()) if residual.size else 0.0
 
 
 def build_solution(
