@@ -161,10 +161,13 @@ class NNLSBackend:
         weighted = float(np.sum((problem.objective_matrix @ x) ** 2))
         support = x
         for round_ in range(_POLISH_ROUNDS):
-            # round 0 by LU, then rank-revealing (dependent joint rows make the KKT singular)
+            # round 0 by LU; later rounds rank-revealing (dependent joint rows make the KKT
+            # singular), round 1 on the same support, then dropping what turned negative
             z, nu = polish_on_support(problem, support, rank_revealing=round_ > 0)
             if not np.all(np.isfinite(z)):
-                break
+                if round_ > 0:
+                    break
+                continue
             if float(z.min()) >= -problem.feasibility_tol:
                 z = np.maximum(z, 0.0)
                 value = float(np.sum((problem.objective_matrix @ z) ** 2))
@@ -173,8 +176,7 @@ class NNLSBackend:
                     return z, nu, "weighted nnls + polish"
                 if round_ > 0:
                     break
-                continue  # an LU answer that fails: try the rank-revealing solve first
-            if round_ > 0:
+            elif round_ > 0:
                 support = np.where(z > 0.0, support, 0.0)
         if equality_violation(problem, x) <= _EXACT_EQUALITY:
             return x, np.full(problem.equality_rhs.shape, np.nan), "weighted nnls"
