@@ -120,3 +120,19 @@ def planted_actuation(rng: np.random.Generator, tensions: dict[str, float]):
         return TotalTension(sum(tensions.values()))
     return TensionBounds(lower={n: t * float(rng.uniform(0.3, 1.0)) for n, t in tensions.items()},
                          upper={n: t * float(rng.uniform(1.0, 2.0)) for n, t in tensions.items()})
+
+
+SHAPES = [(2, 3, True), (3, 2, False), (4, 4, True)]  # fingers, links, coactuated
+
+
+def mixed_instance(rng: np.random.Generator, i: int):
+    """Instance i of the cross-solver sequence: odd i random (mostly slip), even i planted
+    feasible. Returns (hand, grasp, actuation)."""
+    fingers, links, coactuated = SHAPES[i % len(SHAPES)]
+    extra = int(rng.integers(0, 2 * fingers + 1))
+    if i % 2:
+        hand, specs = random_hand(rng, fingers=fingers, links=links, coactuated=coactuated)
+        return hand, random_grasp(rng, hand, specs, extra, f"r{i}"), random_actuation(rng, hand)
+    hand, grasp, tensions = planted_instance(rng, fingers=fingers, links=links, extra=extra,
+                                             grasp_id=f"r{i}")
+    return hand, grasp, planted_actuation(rng, tensions)

@@ -5,18 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.random_grasps import (
-    planted_actuation,
-    planted_instance,
-    random_actuation,
-    random_grasp,
-    random_hand,
-)
+from tests.random_grasps import mixed_instance, random_actuation, random_grasp, random_hand
 
 from underact import Verdict, analyze_grasp
 from underact.solvers import make_backend
-
-SHAPES = [(2, 3, True), (3, 2, False), (4, 4, True)]  # fingers, links, coactuated
 
 
 def compare(count: int, seed: int) -> dict[str, int]:
@@ -24,16 +16,7 @@ def compare(count: int, seed: int) -> dict[str, int]:
     default, reference = make_backend("nnls"), make_backend("clarabel")
     tally = {"compared": 0, "feasible": 0, "slip": 0, "reference_less_accurate": 0}
     for i in range(count):
-        fingers, links, coactuated = SHAPES[i % len(SHAPES)]
-        extra = int(rng.integers(0, 2 * fingers + 1))
-        if i % 2:
-            hand, specs = random_hand(rng, fingers=fingers, links=links, coactuated=coactuated)
-            grasp = random_grasp(rng, hand, specs, extra, f"r{i}")
-            actuation = random_actuation(rng, hand)
-        else:
-            hand, grasp, tensions = planted_instance(rng, fingers=fingers, links=links,
-                                                     extra=extra, grasp_id=f"r{i}")
-            actuation = planted_actuation(rng, tensions)
+        hand, grasp, actuation = mixed_instance(rng, i)
         a = analyze_grasp(hand, grasp, actuation=actuation, backend=default)
         b = analyze_grasp(hand, grasp, actuation=actuation, backend=reference)
         scale2 = a.actuation_scale ** 2

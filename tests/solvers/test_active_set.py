@@ -7,20 +7,13 @@ import sys
 
 import numpy as np
 import pytest
-from tests.random_grasps import (
-    planted_actuation,
-    planted_instance,
-    random_actuation,
-    random_grasp,
-    random_hand,
-)
+from tests.random_grasps import mixed_instance
 
 from underact import Verdict, analyze_grasp
 from underact.exceptions import SolverNotAvailable
 from underact.solvers import QPBackend, make_backend
 from underact.solvers.base import NonnegativeQP, QPSolution, SolverStatus, check_farkas_certificate
 
-SHAPES = [(2, 3, True), (3, 2, False), (4, 4, True)]  # fingers, links, coactuated
 FALLBACK = "fallback"  # raw statuses of answers the kernel left to nnls start with this
 
 
@@ -199,16 +192,7 @@ def compare_with_nnls(count: int, seed: int) -> dict[str, int]:
     tally = {"compared": 0, "feasible": 0, "slip": 0, "fallbacks": 0,
              "nnls_less_accurate": 0}
     for i in range(count):
-        fingers, links, coactuated = SHAPES[i % len(SHAPES)]
-        extra = int(rng.integers(0, 2 * fingers + 1))
-        if i % 2:
-            hand, specs = random_hand(rng, fingers=fingers, links=links, coactuated=coactuated)
-            grasp = random_grasp(rng, hand, specs, extra, f"r{i}")
-            actuation = random_actuation(rng, hand)
-        else:
-            hand, grasp, tensions = planted_instance(rng, fingers=fingers, links=links,
-                                                     extra=extra, grasp_id=f"r{i}")
-            actuation = planted_actuation(rng, tensions)
+        hand, grasp, actuation = mixed_instance(rng, i)
         a = analyze_grasp(hand, grasp, actuation=actuation, backend=ours)
         b = analyze_grasp(hand, grasp, actuation=actuation, backend=default)
         tally["compared"] += 1
