@@ -240,3 +240,21 @@ def test_agrees_with_nnls_on_many_random_instances():
     assert tally["feasible"] >= 100 and tally["slip"] >= 100, tally
     assert tally["fallbacks"] <= 0.1 * tally["compared"], tally
     assert tally["nnls_less_accurate"] <= 0.05 * tally["feasible"], tally
+
+
+def test_solve_many_equals_solve_one_by_one():
+    from underact.analysis import build_equilibrium_problem
+
+    rng = np.random.default_rng(5)
+    backend = make_backend("active-set")
+    problems = []
+    for i in range(30):
+        hand, grasp, actuation = mixed_instance(rng, i)
+        problems.append(build_equilibrium_problem(hand, grasp, actuation=actuation).qp)
+    batched = backend.solve_many(problems)  # type: ignore[attr-defined]
+    for problem, together in zip(problems, batched, strict=True):
+        alone = backend.solve(problem)
+        assert together.report.status is alone.report.status
+        assert together.report.raw_status == alone.report.raw_status
+        np.testing.assert_array_equal(together.x, alone.x)
+        np.testing.assert_array_equal(together.certificate, alone.certificate)

@@ -17,7 +17,7 @@ from underact.exceptions import SolverError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.solvers import DEFAULT_BACKEND, QPBackend, QPSolution, make_backend
-from underact.solvers.presolve import solve_with_presolve
+from underact.solvers.presolve import solve_many_with_presolve, solve_with_presolve
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 
 __all__ = ["analyze_grasp", "analyze_grasps", "solve_equilibrium_problem"]
@@ -64,6 +64,14 @@ def _solve(problem: EquilibriumProblem, solver: QPBackend) -> QPSolution:
     except Exception as err:  # any crash inside a backend is a SolverError, chained
         raise SolverError(f"grasp {problem.grasp_id!r}: backend {solver.name!r} crashed: "
                           f"{err}") from err
+
+
+def _solve_many(problems: list[EquilibriumProblem], solver: QPBackend) -> list[QPSolution]:
+    try:
+        return solve_many_with_presolve(solver, [p.qp for p in problems])
+    except Exception as err:  # any crash inside a backend is a SolverError, chained
+        raise SolverError(f"backend {solver.name!r} crashed on a batch of {len(problems)} "
+                          f"grasps (first {problems[0].grasp_id!r}): {err}") from err
 
 
 def _check_answered(result: EquilibriumResult, on_failure: OnFailure) -> None:
@@ -125,7 +133,7 @@ def analyze_grasps(
         problems = build_equilibrium_problems(
             hand, pending[start:start + chunk_size], actuation=actuation,
             friction_edges=friction_edges, tolerances=tolerances)
-        solutions = [_solve(problem, solver) for problem in problems]
+        solutions = _solve_many(problems, solver)
         for result in build_results(problems, solutions):
             _check_answered(result, on_failure)
             results.append(result)

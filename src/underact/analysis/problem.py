@@ -214,7 +214,7 @@ def assemble_equilibrium_problem(
 def _grasp_kinematics(hand: Hand, grasp: Grasp, tolerances: Tolerances) -> HandKinematics:
     q = hand.joint_vector(grasp.joint_values, what=f"grasp {grasp.id!r}")
     return hand.compute_kinematics(
-        q, base_pose=grasp.base_pose, contact_bodies=[c.body for c in grasp.contacts],
+        q, base_pose=grasp.base_pose, contact_bodies=grasp.contact_bodies,
         contact_points=grasp.contact_points, limit_tolerance=tolerances.limit_contact)
 
 
@@ -243,8 +243,7 @@ class _GraspPart:
 
     @classmethod
     def of(cls, grasp: Grasp) -> _GraspPart:
-        contacts = grasp.contacts
-        return cls(grasp.id, tuple(c.body for c in contacts), grasp.contact_points,
+        return cls(grasp.id, grasp.contact_bodies, grasp.contact_points,
                    grasp.contact_normals, grasp.contact_mu, grasp.contact_torsional_mu,
                    grasp.object.center_of_mass, grasp.object.rho)
 
@@ -286,6 +285,10 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: Sequence[HandKinematics],
     rhs *= row_scale
     objective = np.zeros((len(parts), 6, layout.width))
     objective[owner, :, layout.prefix + local] = (maps.grasp_map / scale[owner]).T
+    for name, tensor in (("objective", objective), ("equality", equality), ("rhs", rhs)):
+        if not np.isfinite(tensor.sum()):  # one scan per chunk; the QPs then skip theirs
+            raise ProblemDefinitionError(f"the {name} of this batch contains NaN or inf "
+                                         "(a non-finite joint value, point or tension?)")
     return [
         _problem(part, b, maps, equality, rhs, objective, blocks, context, layout, limits,
                  slice(contact_start[b], contact_start[b + 1]),
@@ -398,7 +401,8 @@ def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
     qp = NonnegativeQP(objective_matrix=objective[b, :, :width].copy(),
                        equality_matrix=equality[b, :, :width].copy(), equality_rhs=rhs[b].copy(),
                        feasibility_tol=tolerances.feasibility_rel,
-                       certificate_bound=tolerances.certificate_force_ratio * scale)
+                       certificate_bound=tolerances.certificate_force_ratio * scale,
+                       check_finite=False)
     joint_names, tendon_names, actuator_names = context.names
     reactions = slice(limits.start[b], limits.start[b + 1])
     return EquilibriumProblem(

@@ -231,18 +231,20 @@ def build_results(problems: Sequence[EquilibriumProblem],
     contacts = _ContactOutcome.of(problems, xs)
     results = []
     for b, (problem, solution, x) in enumerate(zip(problems, solutions, xs, strict=True)):
-        verdict, margin, bound = _verdict(problem, solution, x)
+        verdict, margin, bound = _verdict(problem, solution, float(contacts.wrench_norm[b]))
         results.append(_result(problem, solution, verdict, x, margin, bound, contacts, b))
     return results
 
 
 def _verdict(problem: EquilibriumProblem, solution: QPSolution,
-             x: FloatArray) -> tuple[Verdict, float, float]:
-    """(verdict, infeasibility margin, certified force bound) of one verified solution."""
+             norm: float) -> tuple[Verdict, float, float]:
+    """(verdict, infeasibility margin, certified force bound) of one verified solution.
+
+    ``norm`` [N] is the residual wrench ``sqrt(|f|² + |τ/ρ|²)`` of the contact forces, i.e.
+    ``|M x|·F`` of the scaled problem.
+    """
     status = solution.report.status
     if status is SolverStatus.OPTIMAL:
-        wrench = problem.qp.objective_matrix @ x
-        norm = math.sqrt(float(wrench @ wrench)) * problem.actuation_scale
         threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
         return (Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED), 0.0, 0.0
     if status is SolverStatus.INFEASIBLE:
@@ -261,6 +263,7 @@ class _ContactOutcome:
     torsion: FloatArray  # (K,) [N·m]
     residual_force: FloatArray  # (B, 3) [N], world
     residual_torque: FloatArray  # (B, 3) [N·m], world, about each object's centre
+    wrench_norm: FloatArray  # (B,) [N], sqrt(|f|² + |τ/ρ|²)
     contact_start: IntArray  # (B + 1,)
 
     @classmethod
@@ -280,11 +283,15 @@ class _ContactOutcome:
                 - np.repeat(np.array([p.object_center for p in problems]), counts, axis=0))
         normal = np.einsum("ki,ki->k", forces, normals)
         torque = cross(arms, forces) + moments
+        residual_force = np.add.reduceat(forces, contact_start[:-1], axis=0)
+        residual_torque = np.add.reduceat(torque, contact_start[:-1], axis=0)
+        rho = np.array([p.rho for p in problems])
+        norm = np.sqrt(np.einsum("bi,bi->b", residual_force, residual_force)
+                       + np.einsum("bi,bi->b", residual_torque, residual_torque) / rho**2)
         return cls(forces=forces, normal=normal, tangential=forces - normal[:, None] * normals,
                    torsion=np.einsum("ki,ki->k", moments, normals),
-                   residual_force=np.add.reduceat(forces, contact_start[:-1], axis=0),
-                   residual_torque=np.add.reduceat(torque, contact_start[:-1], axis=0),
-                   contact_start=contact_start)
+                   residual_force=residual_force, residual_torque=residual_torque,
+                   wrench_norm=norm, contact_start=contact_start)
 
 
 def _verified(problem: EquilibriumProblem, solution: QPSolution) -> QPSolution:
@@ -317,12 +324,12 @@ def _result(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
     own = slice(contacts.contact_start[b], contacts.contact_start[b + 1])
     actuators = problem.actuator_offset + x[layout.actuator] if problem.mode != "given" else \
         problem.actuator_offset.copy()
-    limits = np.bincount(problem.limit_joint, weights=problem.limit_sign * x[layout.limit],
-                         minlength=problem.num_joints).astype(float)
+    limits = np.zeros(problem.num_joints) if not problem.limit_joint.size else np.bincount(
+        problem.limit_joint, weights=problem.limit_sign * x[layout.limit],
+        minlength=problem.num_joints).astype(float)
     residual_force = contacts.residual_force[b]
     residual_torque = contacts.residual_torque[b]
-    wrench_norm = float(np.sqrt(residual_force @ residual_force
-                                + (residual_torque @ residual_torque) / problem.rho**2))
+    wrench_norm = float(contacts.wrench_norm[b])
     return EquilibriumResult(
         grasp_id=problem.grasp_id, verdict=verdict, solver=solution.report,
         contact_bodies=problem.contact_bodies, contact_forces=contacts.forces[own],

@@ -155,6 +155,7 @@ class Grasp:
     contacts: tuple[Contact, ...]
     base_pose: Pose = field(default_factory=Pose.identity)
     _arrays: tuple[FloatArray, ...] = field(init=False, repr=False, default=())
+    _bodies: tuple[str, ...] = field(init=False, repr=False, default=())
 
     __eq__ = fields_equal
     __hash__ = None  # type: ignore[assignment]
@@ -177,11 +178,17 @@ class Grasp:
         for array in arrays:
             array.setflags(write=False)
         object.__setattr__(self, "_arrays", arrays)
+        object.__setattr__(self, "_bodies", tuple(c.body for c in self.contacts))
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         # the read-only joint mapping does not pickle; rebuild from a plain dict
         return (_rebuild_grasp, (self.id, dict(self.joint_values), self.object, self.contacts,
                                  self.base_pose))
+
+    @property
+    def contact_bodies(self) -> tuple[str, ...]:
+        """(k,) hand body of each contact."""
+        return self._bodies
 
     @property
     def contact_points(self) -> FloatArray:

@@ -319,6 +319,11 @@ class Hand:
         ModelError
             Unknown or missing joint names (the message lists the valid ones).
         """
+        if len(values) == len(self.joint_names):  # the common case: exactly every joint
+            try:
+                return np.array([values[name] for name in self.joint_names], dtype=float)
+            except KeyError:
+                pass  # some name is wrong: report below
         unknown = sorted(set(values) - set(self.joint_names))
         if unknown:
             raise ModelError(f"{what}: unknown joints {unknown}; {self.source} has joints "

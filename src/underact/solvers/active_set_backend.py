@@ -28,6 +28,7 @@ install (about 15 s) and then loaded from numba's on-disk cache (``cache=True``,
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 import scipy.linalg
@@ -49,6 +50,20 @@ from underact.typed import FloatArray, IntArray
 __all__ = ["ActiveSetBackend", "warm_up"]
 
 _RANK_REL = 1e-10  # a row is dependent when its pivot is below this × the largest pivot
+_REASONS = {
+    kernel.OPTIMAL: "kernel's optimum failed its finiteness or equality check",
+    kernel.INFEASIBLE: "kernel's phase-1 Farkas candidate did not verify",
+    kernel.NEAR_FEASIBLE: "phase-1 residual within the feasibility tolerance but not 0",
+    kernel.ITERATION_LIMIT: "kernel hit its iteration limit",
+    kernel.NUMERICAL: "kernel hit numerical trouble (singular basis or reduced Hessian)",
+    kernel.RANK_DEFICIENT: "kernel found no numerically full-rank basis of the equality rows",
+}
+
+
+def _contiguous(problem: NonnegativeQP) -> tuple[FloatArray, FloatArray, FloatArray]:
+    return (np.ascontiguousarray(problem.objective_matrix, dtype=np.float64),
+            np.ascontiguousarray(problem.equality_matrix, dtype=np.float64),
+            np.ascontiguousarray(problem.equality_rhs, dtype=np.float64))
 
 
 def _independent_rows(a: FloatArray) -> IntArray:
@@ -94,19 +109,72 @@ class ActiveSetBackend:
     def solve(self, problem: NonnegativeQP) -> QPSolution:
         """Solve with the kernel; see the module docstring for the status mapping."""
         start = time.perf_counter()
-        m = np.ascontiguousarray(problem.objective_matrix, dtype=np.float64)
-        a = np.ascontiguousarray(problem.equality_matrix, dtype=np.float64)
-        b = np.ascontiguousarray(problem.equality_rhs, dtype=np.float64)
+        m, a, b = _contiguous(problem)
         if m.shape[0] > kernel.MAX_OBJECTIVE_ROWS:
-            return self._fall_back(problem, start, "not run",
-                                   f"objective has {m.shape[0]} rows (kernel takes at most "
-                                   f"{kernel.MAX_OBJECTIVE_ROWS})", iterations=0)
+            return self._too_many_rows(problem, start)
         status, iterations, x, nu, y = self._run(problem, m, a, b)
+        return self._interpret(problem, start, status, iterations, x, nu, y)
+
+    def solve_many(self, problems: Sequence[NonnegativeQP]) -> list[QPSolution]:
+        """:meth:`solve` for many problems, with one compiled call per group of equal shapes.
+
+        Each report's ``solve_time_s`` is its share of the batch call (plus any fallback).
+        """
+        solutions: list[QPSolution | None] = [None] * len(problems)
+        groups: dict[tuple[int, int], list[int]] = {}
+        for i, problem in enumerate(problems):
+            rows = (problem.objective_matrix.shape[0], problem.equality_matrix.shape[0])
+            groups.setdefault(rows, []).append(i)
+        for (rows_m, rows_a), members in groups.items():
+            if rows_m > kernel.MAX_OBJECTIVE_ROWS:
+                for i in members:
+                    solutions[i] = self.solve(problems[i])
+                continue
+            for i, solution in zip(members, self._solve_group([problems[i] for i in members],
+                                                              rows_m, rows_a), strict=True):
+                solutions[i] = solution
+        return [s for s in solutions if s is not None]
+
+    def _solve_group(self, problems: Sequence[NonnegativeQP], rows_m: int,
+                     rows_a: int) -> list[QPSolution]:
+        start = time.perf_counter()
+        widths = np.array([p.num_variables for p in problems], dtype=np.int64)
+        out = np.zeros(int(widths.sum()) + 2 * rows_a * len(problems))
+        status = np.zeros(len(problems), dtype=np.int64)
+        iterations = np.zeros(len(problems), dtype=np.int64)
+        kernel.solve_kernel_many(
+            np.concatenate([p.objective_matrix.ravel() for p in problems]),
+            np.concatenate([p.equality_matrix.ravel() for p in problems]),
+            np.concatenate([p.equality_rhs for p in problems]), widths, rows_m, rows_a,
+            problems[0].feasibility_tol, self.rel_tol, self.max_iterations, out, status,
+            iterations)
+        share = (time.perf_counter() - start) / len(problems)
+        solutions, offset = [], 0
+        for problem, n, code, count in zip(problems, widths, status, iterations, strict=True):
+            x = out[offset:offset + n]
+            nu = out[offset + n:offset + n + rows_a]
+            y = out[offset + n + rows_a:offset + n + 2 * rows_a]
+            offset += int(n) + 2 * rows_a
+            solutions.append(self._interpret(problem, time.perf_counter() - share, int(code),
+                                             int(count), x, nu, y))
+        return solutions
+
+    def _too_many_rows(self, problem: NonnegativeQP, start: float) -> QPSolution:
+        rows = problem.objective_matrix.shape[0]
+        return self._fall_back(problem, start, "not run",
+                               f"objective has {rows} rows (kernel takes at most "
+                               f"{kernel.MAX_OBJECTIVE_ROWS})", iterations=0)
+
+    def _interpret(self, problem: NonnegativeQP, start: float, status: int, iterations: int,
+                   x: FloatArray, nu: FloatArray, y: FloatArray) -> QPSolution:
+        """Map one kernel answer to a solution (module docstring), retrying dependent rows."""
+        a = problem.equality_matrix
         raw_suffix = ""
         if status == kernel.RANK_DEFICIENT:
             keep = _independent_rows(a)
             if keep.size < a.shape[0]:
-                status, more, x, nu_kept, y_kept = self._run(problem, m, a[keep], b[keep])
+                m, a_c, b = _contiguous(problem)
+                status, more, x, nu_kept, y_kept = self._run(problem, m, a_c[keep], b[keep])
                 iterations += more
                 nu, y = np.zeros(a.shape[0]), np.zeros(a.shape[0])
                 nu[keep], y[keep] = nu_kept, y_kept
@@ -123,16 +191,7 @@ class ActiveSetBackend:
                                   iterations=iterations, started_at=start,
                                   certificate=normalise_certificate(problem, y))
         name = kernel.STATUS_NAMES[status] + raw_suffix
-        reason = {
-            kernel.OPTIMAL: "kernel's optimum failed its finiteness or equality check",
-            kernel.INFEASIBLE: "kernel's phase-1 Farkas candidate did not verify",
-            kernel.NEAR_FEASIBLE: "phase-1 residual within the feasibility tolerance but not 0",
-            kernel.ITERATION_LIMIT: "kernel hit its iteration limit",
-            kernel.NUMERICAL: "kernel hit numerical trouble (singular basis or reduced Hessian)",
-            kernel.RANK_DEFICIENT: "kernel found no numerically full-rank basis of the "
-                                   "equality rows",
-        }[status]
-        return self._fall_back(problem, start, name, reason, iterations=iterations)
+        return self._fall_back(problem, start, name, _REASONS[status], iterations=iterations)
 
     def _run(self, problem: NonnegativeQP, m: FloatArray, a: FloatArray,
              b: FloatArray) -> tuple[int, int, FloatArray, FloatArray, FloatArray]:

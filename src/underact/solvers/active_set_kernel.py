@@ -821,3 +821,32 @@ def solve_kernel(m: FloatArray, a: FloatArray, b: FloatArray, feas_tol: float, r
     if status == OPTIMAL and not rmax <= feas_tol:
         status = NUMERICAL
     return status, it1, it2, rmax
+
+
+@njit(cache=True, error_model="numpy")
+def solve_kernel_many(m_flat: FloatArray, a_flat: FloatArray, b_flat: FloatArray,
+                      widths: IntArray, rows_m: int, rows_a: int, feas_tol: float,
+                      rel_tol: float, maxit: int, out_flat: FloatArray,
+                      status: IntArray, iterations: IntArray) -> None:
+    """:func:`solve_kernel` for a batch of problems with equal row counts, in one call.
+
+    Problem i has ``n_i = widths[i]`` columns; its M (``rows_m × n_i``), A (``rows_a × n_i``),
+    b (``rows_a``) and output (``n_i + 2·rows_a``) lie consecutively, row-major, in the flat
+    buffers. ``status[i]`` and ``iterations[i]`` receive the kernel's status and phase-1 +
+    phase-2 iterations.
+    """
+    offset_m = 0
+    offset_a = 0
+    offset_out = 0
+    for i in range(widths.shape[0]):
+        n = widths[i]
+        m = m_flat[offset_m:offset_m + rows_m * n].reshape((rows_m, n))
+        a = a_flat[offset_a:offset_a + rows_a * n].reshape((rows_a, n))
+        b = b_flat[i * rows_a:(i + 1) * rows_a]
+        out = out_flat[offset_out:offset_out + n + 2 * rows_a]
+        code, it1, it2, _ = solve_kernel(m, a, b, feas_tol, rel_tol, maxit, out)
+        status[i] = code
+        iterations[i] = it1 + it2
+        offset_m += rows_m * n
+        offset_a += rows_a * n
+        offset_out += n + 2 * rows_a

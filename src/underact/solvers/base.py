@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from enum import StrEnum
 from typing import Protocol
 
@@ -111,6 +111,9 @@ class NonnegativeQP:
         Largest accepted ``max|A x − b|`` (same scaled units as b).
     certificate_bound
         An infeasibility certificate must exclude every solution with ``Σx`` up to this.
+    check_finite
+        Init-only: skip the NaN/inf scan when the caller has already scanned the data (the
+        batched assembly scans a whole chunk at once).
     """
 
     objective_matrix: FloatArray
@@ -118,8 +121,9 @@ class NonnegativeQP:
     equality_rhs: FloatArray
     feasibility_tol: float
     certificate_bound: float = np.inf
+    check_finite: InitVar[bool] = True
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, check_finite: bool) -> None:
         p_n = self.objective_matrix.shape
         q_n = self.equality_matrix.shape
         if len(p_n) != 2 or len(q_n) != 2 or p_n[1] != q_n[1]:
@@ -127,7 +131,7 @@ class NonnegativeQP:
         if self.equality_rhs.shape != (q_n[0],):
             raise ProblemDefinitionError(f"b {self.equality_rhs.shape} must be ({q_n[0]},)")
         for name in ("objective_matrix", "equality_matrix", "equality_rhs"):
-            if not math.isfinite(float(getattr(self, name).sum())):  # one pass, NaN-proof
+            if check_finite and not math.isfinite(float(getattr(self, name).sum())):
                 raise ProblemDefinitionError(f"{name} contains NaN or inf")
 
     @property

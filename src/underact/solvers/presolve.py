@@ -10,6 +10,7 @@ interior-point solvers stall on rank-deficient equalities.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from underact.solvers.base import (
     normalise_certificate,
 )
 
-__all__ = ["solve_with_presolve"]
+__all__ = ["solve_many_with_presolve", "solve_with_presolve"]
 
 
 def solve_with_presolve(backend: QPBackend, problem: NonnegativeQP) -> QPSolution:
@@ -54,3 +55,24 @@ def solve_with_presolve(backend: QPBackend, problem: NonnegativeQP) -> QPSolutio
         certificate[keep] = inner.certificate
     return QPSolution(report=inner.report, x=inner.x, multipliers=multipliers,
                       certificate=certificate)
+
+
+def solve_many_with_presolve(backend: QPBackend,
+                             problems: Sequence[NonnegativeQP]) -> list[QPSolution]:
+    """:func:`solve_with_presolve` for many problems, batched where the backend supports it.
+
+    Problems without empty rows go to ``backend.solve_many`` in one call when the backend has
+    it; the others (and every problem for a backend without it) are solved one by one.
+    """
+    solve_many = getattr(backend, "solve_many", None)
+    if solve_many is None:
+        return [solve_with_presolve(backend, p) for p in problems]
+    plain = [i for i, p in enumerate(problems) if p.equality_matrix.any(axis=1).all()]
+    solutions: list[QPSolution | None] = [None] * len(problems)
+    for i, solution in zip(plain, solve_many([problems[i] for i in plain]), strict=True):
+        solutions[i] = solution
+    for i, problem in enumerate(problems):
+        if solutions[i] is None:
+            solutions[i] = solve_with_presolve(backend, problem)
+    return [s for s in solutions if s is not None]
+
