@@ -26,10 +26,10 @@ from underact.solvers.base import (
     QPSolution,
     SolverReport,
     SolverStatus,
+    accepts_certificate,
+    certificate_strength,
     certified_bound,
-    check_farkas_certificate,
     equality_violation,
-    farkas_margin,
 )
 from underact.typed import FloatArray, IntArray
 
@@ -225,20 +225,21 @@ def build_result(problem: EquilibriumProblem, solution: QPSolution) -> Equilibri
 def build_results(problems: Sequence[EquilibriumProblem],
                   solutions: Sequence[QPSolution]) -> list[EquilibriumResult]:
     """:func:`build_result` for many grasps, the per-contact algebra on stacked arrays."""
-    solutions = [_verified(p, s) for p, s in zip(problems, solutions, strict=True)]
+    checked = [_verified(p, s) for p, s in zip(problems, solutions, strict=True)]
+    solutions = [solution for solution, _ in checked]
     xs = [s.x if s.report.status is SolverStatus.OPTIMAL else np.full(p.qp.num_variables, np.nan)
           for p, s in zip(problems, solutions, strict=True)]
     contacts = _ContactOutcome.of(problems, xs)
     results = []
     for b, (problem, solution, x) in enumerate(zip(problems, solutions, xs, strict=True)):
-        verdict, margin, bound = _verdict(problem, solution, float(contacts.wrench_norm[b]))
+        margin, bound = checked[b][1]
+        verdict = _verdict(problem, solution, float(contacts.wrench_norm[b]))
         results.append(_result(problem, solution, verdict, x, margin, bound, contacts, b))
     return results
 
 
-def _verdict(problem: EquilibriumProblem, solution: QPSolution,
-             norm: float) -> tuple[Verdict, float, float]:
-    """(verdict, infeasibility margin, certified force bound) of one verified solution.
+def _verdict(problem: EquilibriumProblem, solution: QPSolution, norm: float) -> Verdict:
+    """The verdict of one verified solution.
 
     ``norm`` [N] is the residual wrench ``sqrt(|f|² + |τ/ρ|²)`` of the contact forces, i.e.
     ``|M x|·F`` of the scaled problem.
@@ -246,11 +247,10 @@ def _verdict(problem: EquilibriumProblem, solution: QPSolution,
     status = solution.report.status
     if status is SolverStatus.OPTIMAL:
         threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
-        return (Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED), 0.0, 0.0
+        return Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED
     if status is SolverStatus.INFEASIBLE:
-        return (Verdict.SLIP, farkas_margin(problem.qp, solution.certificate),
-                certified_bound(problem.qp, solution.certificate))
-    return Verdict.INDETERMINATE, 0.0, 0.0
+        return Verdict.SLIP
+    return Verdict.INDETERMINATE
 
 
 @dataclass(frozen=True, slots=True)
@@ -294,10 +294,16 @@ class _ContactOutcome:
                    wrench_norm=norm, contact_start=contact_start)
 
 
-def _verified(problem: EquilibriumProblem, solution: QPSolution) -> QPSolution:
-    """Downgrade a claim that does not survive an independent check to NUMERICAL_ERROR."""
+def _verified(problem: EquilibriumProblem,
+              solution: QPSolution) -> tuple[QPSolution, tuple[float, float]]:
+    """Downgrade a claim that does not survive an independent check to NUMERICAL_ERROR.
+
+    Returns the (possibly downgraded) solution and, for a verified infeasibility, the Farkas
+    margin and certified force bound (else zeros).
+    """
     qp, report = problem.qp, solution.report
     reason = ""
+    proof = (0.0, 0.0)
     if report.status is SolverStatus.OPTIMAL:
         x = solution.x
         if x.shape != (qp.num_variables,) or not math.isfinite(float(x.sum())):
@@ -307,14 +313,16 @@ def _verified(problem: EquilibriumProblem, solution: QPSolution) -> QPSolution:
         elif equality_violation(qp, x) > qp.feasibility_tol:
             reason = "optimal claim that violates joint equilibrium"
     elif report.status is SolverStatus.INFEASIBLE:
-        if not check_farkas_certificate(qp, solution.certificate):
+        proof = certificate_strength(qp, solution.certificate)
+        if not accepts_certificate(qp, *proof):
             reason = "infeasible claim without a verified Farkas certificate"
+            proof = (0.0, 0.0)
     if not reason:
-        return solution
+        return solution, proof
     rejected = replace(report, status=SolverStatus.NUMERICAL_ERROR,
                        message=f"{reason} (backend said {report.status.value}). {report.message}"
                        .strip())
-    return QPSolution.failed(qp, rejected)
+    return QPSolution.failed(qp, rejected), (0.0, 0.0)
 
 
 def _result(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,

@@ -27,6 +27,7 @@ install (about 15 s) and then loaded from numba's on-disk cache (``cache=True``,
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 
@@ -180,7 +181,7 @@ class ActiveSetBackend:
                 nu[keep], y[keep] = nu_kept, y_kept
                 raw_suffix = f" ({a.shape[0] - keep.size} dependent rows dropped)"
         # the kernel rechecks max|Ax − b| on the rows it saw; dropped rows are checked here
-        if (status == kernel.OPTIMAL and np.isfinite(x).all() and np.isfinite(nu).all()
+        if (status == kernel.OPTIMAL and math.isfinite(float(x.sum()) + float(nu.sum()))
                 and (not raw_suffix or equality_violation(problem, x) <= problem.feasibility_tol)):
             return build_solution(problem, backend=self.name, status=SolverStatus.OPTIMAL,
                                   raw_status="active set" + raw_suffix, iterations=iterations,

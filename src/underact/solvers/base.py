@@ -196,24 +196,30 @@ def certified_bound(problem: NonnegativeQP, y: FloatArray) -> float:
 
     0 when y proves nothing (``bᵀy ≤ 0`` or not finite); inf for an exact certificate.
     """
-    if y.shape != problem.equality_rhs.shape or not np.all(np.isfinite(y)):
+    if y.shape != problem.equality_rhs.shape or not math.isfinite(float(y.sum())):
         return 0.0
     gap = float(problem.equality_rhs @ y)
     if not gap > 0.0:
         return 0.0
-    violation = float(np.max(problem.equality_matrix.T @ y, initial=0.0)) / gap
+    violation = max(float((problem.equality_matrix.T @ y).max(initial=0.0)), 0.0) / gap
     return np.inf if violation <= 0.0 else 1.0 / violation
 
 
-def check_farkas_certificate(problem: NonnegativeQP, y: FloatArray) -> bool:
-    """Accept y as a proof that ``A x = b, x ≥ 0`` has no solution (see the module docstring).
+def certificate_strength(problem: NonnegativeQP, y: FloatArray) -> tuple[float, float]:
+    """(:func:`farkas_margin`, :func:`certified_bound`) of a candidate Farkas vector."""
+    return farkas_margin(problem, y), certified_bound(problem, y)
 
-    Conditions: :func:`certified_bound` exceeds ``problem.certificate_bound`` and the margin
-    ``bᵀy/|y|`` exceeds the feasibility tolerance (the proof is about more than rounding).
+
+def accepts_certificate(problem: NonnegativeQP, margin: float, bound: float) -> bool:
+    """The acceptance rule: the bound exceeds ``certificate_bound`` and the margin the
+    feasibility tolerance (so the proof is about more than rounding).
     """
-    if certified_bound(problem, y) < problem.certificate_bound:
-        return False
-    return farkas_margin(problem, y) > problem.feasibility_tol
+    return bound >= problem.certificate_bound and margin > problem.feasibility_tol
+
+
+def check_farkas_certificate(problem: NonnegativeQP, y: FloatArray) -> bool:
+    """Accept y as a proof that ``A x = b, x ≥ 0`` has no solution (see the module docstring)."""
+    return accepts_certificate(problem, *certificate_strength(problem, y))
 
 
 def normalise_certificate(problem: NonnegativeQP, y: FloatArray) -> FloatArray:
