@@ -211,8 +211,9 @@ def certificate_strength(problem: NonnegativeQP, y: FloatArray) -> tuple[float, 
 
 
 def accepts_certificate(problem: NonnegativeQP, margin: float, bound: float) -> bool:
-    """The acceptance rule: the bound exceeds ``certificate_bound`` and the margin the
-    feasibility tolerance (so the proof is about more than rounding).
+    """The acceptance rule: bound ≥ ``certificate_bound`` and margin > feasibility tolerance.
+
+    The margin condition makes the proof about more than rounding.
     """
     return bound >= problem.certificate_bound and margin > problem.feasibility_tol
 
