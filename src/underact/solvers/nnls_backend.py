@@ -106,14 +106,20 @@ def _polish_interior_point(problem: NonnegativeQP, solution: QPSolution) -> QPSo
     x = solution.x
     support = np.where(x > 1e-9 * max(float(x.max(initial=0.0)), 1e-300), x, 0.0)
     z, nu = polish_on_support(problem, support)
-    objective = problem.objective_matrix
-    if (np.all(np.isfinite(z)) and float(z.min()) >= -problem.feasibility_tol
-            and equality_violation(problem, np.maximum(z, 0.0)) <= problem.feasibility_tol
-            and float(np.sum((objective @ np.maximum(z, 0.0)) ** 2))
-            <= float(np.sum((objective @ x) ** 2)) * (1 + 1e-12) + 1e-30):
-        return QPSolution(report=solution.report, x=np.maximum(z, 0.0), multipliers=nu,
+    if not np.all(np.isfinite(z)) or float(z.min()) < -problem.feasibility_tol:
+        return solution
+    z = np.maximum(z, 0.0)
+    if (equality_violation(problem, z) <= problem.feasibility_tol
+            and _objective(problem, z) <= _objective(problem, x) * (1 + 1e-12) + 1e-30):
+        return QPSolution(report=solution.report, x=z, multipliers=nu,
                           certificate=solution.certificate)
     return solution
+
+
+def _objective(problem: NonnegativeQP, x: FloatArray) -> float:
+    """``|M x|²`` in the problem's scaled units."""
+    wrench = problem.objective_matrix @ x
+    return float(wrench @ wrench)
 
 
 class NNLSBackend:
@@ -158,7 +164,6 @@ class NNLSBackend:
         much worse objective means a wrong support). The weighted x itself is accepted only if
         it meets the equalities to ``_EXACT_EQUALITY``: a looser x can be 1e-4 off in objective.
         """
-        weighted = float(np.sum((problem.objective_matrix @ x) ** 2))
         support = x
         for round_ in range(_POLISH_ROUNDS):
             # round 0 by LU; later rounds rank-revealing (dependent joint rows make the KKT
@@ -170,9 +175,10 @@ class NNLSBackend:
                 continue
             if float(z.min()) >= -problem.feasibility_tol:
                 z = np.maximum(z, 0.0)
-                value = float(np.sum((problem.objective_matrix @ z) ** 2))
+                value = _objective(problem, z)
                 if equality_violation(problem, z) <= problem.feasibility_tol and (
-                        round_ <= 1 or value <= weighted * (1 + _SUPPORT_GAP) + 1e-24):
+                        round_ <= 1 or value <= _objective(problem, x) * (1 + _SUPPORT_GAP)
+                        + 1e-24):
                     return z, nu, "weighted nnls + polish"
                 if round_ > 0:
                     break
