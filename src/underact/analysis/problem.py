@@ -37,7 +37,7 @@ from underact.analysis.actuation import ActuationBlocks, ActuationMode, build_ac
 from underact.exceptions import ProblemDefinitionError
 from underact.mechanics import ContactMaps, build_contact_maps
 from underact.model.grasp import Grasp
-from underact.model.hand import Hand, HandKinematics
+from underact.model.hand import Hand, HandKinematics, KinematicsBatch
 from underact.solvers.base import NonnegativeQP
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 from underact.typed import BoolArray, FloatArray, IntArray
@@ -167,7 +167,7 @@ def build_equilibrium_problems(
     """
     if not grasps:
         return []
-    kinematics = [_grasp_kinematics(hand, g, tolerances) for g in grasps]
+    kinematics = _grasp_kinematics(hand, grasps, tolerances)
     parts = [_GraspPart.of(g) for g in grasps]
     blocks = build_actuation_blocks(actuation, hand.actuator_names, hand.actuation.tendon_ratio)
     context = _HandContext(np.array([t == "slide" for t in hand.joint_types]),
@@ -208,14 +208,18 @@ def assemble_equilibrium_problem(
     blocks = build_actuation_blocks(actuation, actuator_names, tendon_ratio)
     context = _HandContext(np.asarray(is_slide, dtype=bool), tendon_ratio,
                            (joint_names, tendon_names, actuator_names), tolerances)
-    return _assemble([part], [kinematics], blocks, context, friction_edges)[0]
+    return _assemble([part], KinematicsBatch.stack([kinematics]), blocks, context,
+                     friction_edges)[0]
 
 
-def _grasp_kinematics(hand: Hand, grasp: Grasp, tolerances: Tolerances) -> HandKinematics:
-    q = hand.joint_vector(grasp.joint_values, what=f"grasp {grasp.id!r}")
-    return hand.compute_kinematics(
-        q, base_pose=grasp.base_pose, contact_bodies=grasp.contact_bodies,
-        contact_points=grasp.contact_points, limit_tolerance=tolerances.limit_contact)
+def _grasp_kinematics(hand: Hand, grasps: Sequence[Grasp],
+                      tolerances: Tolerances) -> KinematicsBatch:
+    q = np.array([hand.joint_vector(g.joint_values, what=f"grasp {g.id!r}") for g in grasps])
+    return hand.compute_kinematics_batch(
+        q, base_poses=[g.base_pose for g in grasps],
+        contact_bodies=[g.contact_bodies for g in grasps],
+        contact_points=[g.contact_points for g in grasps],
+        limit_tolerance=tolerances.limit_contact)
 
 
 @dataclass(frozen=True, slots=True)
@@ -248,7 +252,7 @@ class _GraspPart:
                    grasp.object.center_of_mass, grasp.object.rho)
 
 
-def _assemble(parts: Sequence[_GraspPart], kinematics: Sequence[HandKinematics],
+def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
               blocks: ActuationBlocks, context: _HandContext,
               friction_edges: int) -> list[EquilibriumProblem]:
     """The QPs of a batch of grasps of one hand (module docstring), built as stacked tensors."""
@@ -263,10 +267,10 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: Sequence[HandKinematics],
         points=np.concatenate([p.points for p in parts]),
         mu=np.concatenate([p.mu for p in parts]),
         torsional_mu=np.concatenate([p.torsional_mu for p in parts]),
-        jacobians=np.concatenate([k.contact_jacobians for k in kinematics]),
+        jacobians=kinematics.contact_jacobians,
         object_centers=np.repeat(centers, counts, axis=0), rhos=np.repeat(rhos, counts),
         num_edges=friction_edges)
-    spring = np.array([k.spring_torque for k in kinematics])  # (B, nv)
+    spring = kinematics.spring_torque  # (B, nv)
     row_length = np.where(context.is_slide[None, :], 1.0, rhos[:, None])  # (B, nv)
     _reject_trivial(parts, blocks, spring)
     scale = blocks.tension_scale + np.sum(np.abs(spring) / row_length, axis=1)  # (B,)
@@ -322,15 +326,15 @@ class _LimitColumns:
     counts: IntArray  # (B,)
 
     @classmethod
-    def of(cls, kinematics: Sequence[HandKinematics]) -> _LimitColumns:
-        lower_b, lower_j = np.nonzero(np.array([k.at_lower_limit for k in kinematics]))
-        upper_b, upper_j = np.nonzero(np.array([k.at_upper_limit for k in kinematics]))
+    def of(cls, kinematics: KinematicsBatch) -> _LimitColumns:
+        lower_b, lower_j = np.nonzero(kinematics.at_lower_limit)
+        upper_b, upper_j = np.nonzero(kinematics.at_upper_limit)
         grasp = np.concatenate((lower_b, upper_b))
         order = np.argsort(grasp, kind="stable")  # per grasp: lower limits, then upper
         grasp = grasp[order]
         joint = np.concatenate((lower_j, upper_j))[order]
         sign = np.concatenate((np.ones(lower_b.size), -np.ones(upper_b.size)))[order]
-        start = np.searchsorted(grasp, np.arange(len(kinematics) + 1))
+        start = np.searchsorted(grasp, np.arange(kinematics.joint_values.shape[0] + 1))
         index = np.arange(grasp.size) - start[grasp]
         return cls(grasp, joint.astype(np.intp), sign, index, start, np.diff(start))
 
@@ -359,7 +363,7 @@ def _layout(blocks: ActuationBlocks, betas: IntArray, limits: IntArray) -> _Batc
                         prefix + int(np.max(betas + limits)))
 
 
-def _equality_rows(kinematics: Sequence[HandKinematics], maps: ContactMaps,
+def _equality_rows(kinematics: KinematicsBatch, maps: ContactMaps,
                    blocks: ActuationBlocks, context: _HandContext, layout: _BatchLayout,
                    owner: IntArray, local: IntArray, spring: FloatArray,
                    limits: _LimitColumns) -> tuple[FloatArray, FloatArray]:
@@ -367,7 +371,7 @@ def _equality_rows(kinematics: Sequence[HandKinematics], maps: ContactMaps,
     batch, nv = spring.shape
     extra = blocks.extra_rhs.shape[0]
     equality = np.zeros((batch, nv + extra, layout.width))
-    tendon = np.array([k.tendon_jacobian for k in kinematics])  # (B, n_tendon, nv)
+    tendon = kinematics.tendon_jacobian  # (B, n_tendon, nv)
     torque_map = np.einsum("btv,tk->bvk", tendon, context.tendon_ratio)  # (B, nv, n_act) [m]
     free = slice(0, layout.num_free)
     if blocks.num_free:

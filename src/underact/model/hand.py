@@ -39,7 +39,7 @@ from underact.model.pose import Pose
 from underact.typed import BoolArray, FloatArray
 from underact.warnings import ModelWarning
 
-__all__ = ["Actuation", "Hand", "HandKinematics", "JointType"]
+__all__ = ["Actuation", "Hand", "HandKinematics", "JointType", "KinematicsBatch"]
 
 COACTUATION_PREFIX = "underact:coactuation:"
 JointType = str  # "hinge" | "slide"
@@ -88,6 +88,42 @@ class HandKinematics:
     spring_torque: FloatArray
     at_lower_limit: BoolArray
     at_upper_limit: BoolArray
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class KinematicsBatch:
+    """:class:`HandKinematics` of B postures of one hand, stacked.
+
+    Attributes
+    ----------
+    joint_values
+        (B, nv) float, [rad | m].
+    tendon_jacobian
+        (B, n_tendon, nv) float, ∂L/∂q.
+    contact_jacobians
+        (K, 6, nv) float: the contacts of all postures, posture by posture.
+    spring_torque
+        (B, nv) float, ``−K (q − q_rest)`` [N·m | N].
+    at_lower_limit, at_upper_limit
+        (B, nv) bool.
+    """
+
+    joint_values: FloatArray
+    tendon_jacobian: FloatArray
+    contact_jacobians: FloatArray
+    spring_torque: FloatArray
+    at_lower_limit: BoolArray
+    at_upper_limit: BoolArray
+
+    @classmethod
+    def stack(cls, kinematics: Sequence[HandKinematics]) -> KinematicsBatch:
+        """Stack single postures (each computed with its own contacts)."""
+        return cls(joint_values=np.array([k.joint_values for k in kinematics]),
+                   tendon_jacobian=np.array([k.tendon_jacobian for k in kinematics]),
+                   contact_jacobians=np.concatenate([k.contact_jacobians for k in kinematics]),
+                   spring_torque=np.array([k.spring_torque for k in kinematics]),
+                   at_lower_limit=np.array([k.at_lower_limit for k in kinematics]),
+                   at_upper_limit=np.array([k.at_upper_limit for k in kinematics]))
 
 
 def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int, fallback: str) -> str:
@@ -373,40 +409,81 @@ class Hand:
         limit_tolerance
             [rad | m]: a joint this close to a limit rests on it.
         """
-        model, data = self._model, self._data
         q = np.asarray(joint_values, dtype=float)
-        if q.shape != (model.nv,):
-            raise ModelError(f"joint_values must have shape ({model.nv},), got {q.shape}")
-        body_ids = [self._body_ids.get(name) or self.body_id(name) for name in contact_bodies]
-        views = self._views  # MuJoCo's arrays, wrapped once (each attribute access re-wraps)
-        views.body_pos[self._base_id] = base_pose.position
-        views.body_quat[self._base_id] = base_pose.quaternion
-        views.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        mujoco.mj_tendon(model, data)
-        points = np.asarray(contact_points, dtype=float)
-        jacobians = np.zeros((len(body_ids), 6, model.nv))
-        for k, body in enumerate(body_ids):
-            mujoco.mj_jac(model, data, jacobians[k, :3], jacobians[k, 3:], points[k], body)
-        return HandKinematics(
-            joint_values=q.copy(),
-            tendon_jacobian=self._dense_tendon_jacobian(),
-            contact_jacobians=jacobians,
-            spring_torque=-self._stiffness * (q - self._rest),
-            at_lower_limit=q <= self._ranges[:, 0] + limit_tolerance,
-            at_upper_limit=q >= self._ranges[:, 1] - limit_tolerance,
-        )
+        if q.shape != (self._model.nv,):
+            raise ModelError(f"joint_values must have shape ({self._model.nv},), got {q.shape}")
+        batch = self.compute_kinematics_batch(
+            q[None], base_poses=(base_pose,), contact_bodies=(contact_bodies,),
+            contact_points=(contact_points,), limit_tolerance=limit_tolerance)
+        return HandKinematics(joint_values=batch.joint_values[0],
+                              tendon_jacobian=batch.tendon_jacobian[0],
+                              contact_jacobians=batch.contact_jacobians,
+                              spring_torque=batch.spring_torque[0],
+                              at_lower_limit=batch.at_lower_limit[0],
+                              at_upper_limit=batch.at_upper_limit[0])
 
-    def _dense_tendon_jacobian(self) -> FloatArray:
-        """(n_tendon, nv) from MuJoCo's sparse ``ten_J`` (rownnz/rowadr/colind on the model)."""
+    def compute_kinematics_batch(
+        self,
+        joint_values: FloatArray,
+        *,
+        base_poses: Sequence[Pose],
+        contact_bodies: Sequence[Sequence[str]],
+        contact_points: Sequence[FloatArray],
+        limit_tolerance: float,
+    ) -> KinematicsBatch:
+        """:meth:`compute_kinematics` of B postures at once.
+
+        Parameters
+        ----------
+        joint_values
+            (B, nv) float, [rad | m].
+        base_poses
+            (B,) poses of the base body in the world.
+        contact_bodies
+            (B,) sequences of hand body names, k_b each.
+        contact_points
+            (B,) arrays (k_b, 3) float, [m], world frame.
+        limit_tolerance
+            [rad | m]: a joint this close to a limit rests on it.
+        """
+        model, data, views = self._model, self._data, self._views
+        q = np.array(joint_values, dtype=float)
+        if q.ndim != 2 or q.shape[1] != model.nv:
+            raise ModelError(f"joint_values must have shape (B, {model.nv}), got {q.shape}")
+        counts = [len(bodies) for bodies in contact_bodies]
+        jacobians = np.zeros((sum(counts), 6, model.nv))
+        tendon_values = np.zeros((q.shape[0], np.asarray(views.ten_j).size))
+        row = 0
+        for b, (pose, bodies, points) in enumerate(
+                zip(base_poses, contact_bodies, contact_points, strict=True)):
+            views.body_pos[self._base_id] = pose.position
+            views.body_quat[self._base_id] = pose.quaternion
+            views.qpos[:] = q[b]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            mujoco.mj_tendon(model, data)
+            tendon_values[b] = views.ten_j.ravel()
+            points = np.asarray(points, dtype=float)
+            for k, name in enumerate(bodies):
+                body = self._body_ids.get(name) or self.body_id(name)
+                mujoco.mj_jac(model, data, jacobians[row, :3], jacobians[row, 3:], points[k],
+                              body)
+                row += 1
+        return KinematicsBatch(
+            joint_values=q, tendon_jacobian=self._dense_tendon_jacobians(tendon_values),
+            contact_jacobians=jacobians, spring_torque=-self._stiffness * (q - self._rest),
+            at_lower_limit=q <= self._ranges[:, 0] + limit_tolerance,
+            at_upper_limit=q >= self._ranges[:, 1] - limit_tolerance)
+
+    def _dense_tendon_jacobians(self, values: FloatArray) -> FloatArray:
+        """(B, n_tendon, nv) from B copies (B, size) of MuJoCo's ``ten_J`` storage."""
         model = self._model
-        values = np.asarray(self._views.ten_j).ravel()
+        batch = values.shape[0]
         if self._tendon_pattern is None:  # MuJoCo < 3.3 stores ten_J dense
-            return values.reshape(model.ntendon, model.nv).copy()
+            return values.reshape(batch, model.ntendon, model.nv)
         rows, columns, flat = self._tendon_pattern
-        dense = np.zeros((model.ntendon, model.nv))
-        dense[rows, columns] = values[flat]
+        dense = np.zeros((batch, model.ntendon, model.nv))
+        dense[:, rows, columns] = values[:, flat]
         return dense
 
     def _sparse_tendon_pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
