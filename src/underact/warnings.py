@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["ModelWarning", "UnderactWarning"]
+__all__ = ["CacheWarning", "MeshWarning", "ModelWarning", "UnderactWarning"]
 
 
 class UnderactWarning(UserWarning):
@@ -11,3 +11,11 @@ class UnderactWarning(UserWarning):
 
 class ModelWarning(UnderactWarning):
     """A hand model contains something the analysis does not use (e.g. a joint motor)."""
+
+
+class MeshWarning(UnderactWarning):
+    """An object mesh is usable but suspicious: an open surface, or an implausible size."""
+
+
+class CacheWarning(UnderactWarning):
+    """A cache file was unreadable (recomputed) or could not be written."""

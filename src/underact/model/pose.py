@@ -9,7 +9,8 @@ import numpy as np
 from underact.exceptions import GeometryError
 from underact.typed import FloatArray
 
-__all__ = ["Pose", "fields_equal"]
+__all__ = ["Pose", "fields_equal", "matrix_to_quaternion", "quaternion_multiply",
+           "quaternion_to_matrix"]
 
 
 def fields_equal(a: object, b: object) -> bool:
@@ -77,3 +78,55 @@ class Pose:
     def to_dict(self) -> dict[str, list[float]]:
         """Plain-JSON form."""
         return {"position": self.position.tolist(), "quaternion": self.quaternion.tolist()}
+
+    @property
+    def rotation(self) -> FloatArray:
+        """(3, 3) float: ``R_world_frame`` (columns are the frame's axes in the world)."""
+        return quaternion_to_matrix(self.quaternion)
+
+    def compose(self, other: Pose) -> Pose:
+        """``self ∘ other``: ``other`` is given in this pose's frame; the result in the world."""
+        return Pose(self.position + self.rotation @ other.position,
+                    quaternion_multiply(self.quaternion, other.quaternion))
+
+
+def quaternion_to_matrix(quaternion: FloatArray) -> FloatArray:
+    """(3, 3) rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = (float(v) for v in quaternion)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quaternion(rotation: FloatArray) -> FloatArray:
+    """(4,) unit quaternion (w, x, y, z) with w ≥ 0 of a (3, 3) rotation matrix."""
+    m = np.asarray(rotation, dtype=float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    candidates = np.array([trace, m[0, 0], m[1, 1], m[2, 2]])
+    k = int(np.argmax(candidates))
+    if k == 0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = np.array([s / 4, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
+                      (m[1, 0] - m[0, 1]) / s])
+    else:
+        i, j, h = k - 1, k % 3, (k + 1) % 3
+        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[h, h])
+        q = np.zeros(4)
+        q[0] = (m[h, j] - m[j, h]) / s
+        q[1 + i] = s / 4
+        q[1 + j] = (m[j, i] + m[i, j]) / s
+        q[1 + h] = (m[h, i] + m[i, h]) / s
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0 else -q
+
+
+def quaternion_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton product ``a ⊗ b`` of (w, x, y, z) quaternions (rotation b first, then a)."""
+    aw, ax, ay, az = (float(v) for v in a)
+    bw, bx, by, bz = (float(v) for v in b)
+    return np.array([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
