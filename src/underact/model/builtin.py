@@ -176,6 +176,7 @@ def planar_hand_xml(
     coactuation: Sequence[float] | None = None,
     palm_half_size: Sequence[float] = (0.03, 0.015, 0.005),
     model_name: str = "planar_hand",
+    symmetry: tuple[Sequence[tuple[str, str]], Sequence[float]] | None = None,
 ) -> str:
     """MJCF text of a palm (the base body ``palm``) carrying planar tendon fingers.
 
@@ -192,6 +193,9 @@ def planar_hand_xml(
         (3,) [m], half-extents of the palm box geom.
     model_name
         MJCF model name.
+    symmetry
+        ``(joint pairs, quaternion)`` declared as the hand's symmetry for transposes
+        (:mod:`underact.model.annotations`), or None.
     """
     names = [f.name for f in fingers]
     if len(set(names)) != len(names):
@@ -200,11 +204,17 @@ def planar_hand_xml(
         raise ModelError("coactuation needs one ratio per finger")
     lines = [f'<mujoco model="{model_name}">', '  <compiler angle="radian" autolimits="true"/>',
              "  <option gravity=\"0 0 0\"/>"]
+    custom = []
     if coactuation is not None:
         data = " ".join(f"{f.name}_flexor:{float(r):.12g}"
                         for f, r in zip(fingers, coactuation, strict=True))
-        lines += ["  <custom>", f'    <text name="underact:coactuation:hand" data="{data}"/>',
-                  "  </custom>"]
+        custom.append(f'    <text name="underact:coactuation:hand" data="{data}"/>')
+    if symmetry is not None:
+        pairs = " ".join(f"{a}:{b}" for a, b in symmetry[0])
+        custom += [f'    <text name="underact:symmetry:joints" data="{pairs}"/>',
+                   f'    <numeric name="underact:symmetry:rotation" data="{_fmt(symmetry[1])}"/>']
+    if custom:
+        lines += ["  <custom>", *custom, "  </custom>"]
     lines += ["  <worldbody>", '    <body name="palm">',
               f'      <geom name="palm" type="box" size="{_fmt(palm_half_size)}" mass="0.1"/>']
     for finger in fingers:

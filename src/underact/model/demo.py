@@ -40,8 +40,11 @@ def demo_fingers() -> tuple[FingerSpec, FingerSpec]:
 
 def demo_hand_xml() -> str:
     """MJCF of the demo gripper."""
-    return planar_hand_xml(demo_fingers(), tendon="fixed", coactuation=(0.5, 0.5),
-                           model_name="planar_gripper")
+    left, right = demo_fingers()
+    pairs = list(zip(left.joint_names(), right.joint_names(), strict=True))
+    return planar_hand_xml((left, right), tendon="fixed", coactuation=(0.5, 0.5),
+                           model_name="planar_gripper",
+                           symmetry=(pairs, (0.0, 0.0, 0.0, 1.0)))  # 180° about the palm z
 
 
 def _finger_contact(finger: FingerSpec, q: FloatArray, link: int, distance: float,

@@ -26,6 +26,7 @@ Actuators come from, in this order:
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -150,6 +151,7 @@ class Hand:
         self.source = source
         self._xml = xml
         self._path: Path | None = None
+        self._fingerprint: str | None = None
         self._check_joints()
         self.base_body = self._find_base()
         self._base_id = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.base_body))
@@ -210,6 +212,21 @@ class Hand:
         if self._xml is not None:
             return (_hand_from_xml, (self._xml, self.source))
         return (Hand.from_file, (str(self._path or self.source),))
+
+    @property
+    def fingerprint(self) -> str:
+        """sha256 of the MJCF text (or of the file's bytes): equal for equal hands."""
+        if self._fingerprint is None:
+            data = (self._xml.encode() if self._xml is not None
+                    else Path(self._path or self.source).read_bytes())
+            self._fingerprint = hashlib.sha256(data).hexdigest()
+        return self._fingerprint
+
+    def make_spec(self) -> mujoco.MjSpec:
+        """A fresh, editable ``MjSpec`` of this hand (for composing scenes)."""
+        if self._xml is not None:
+            return mujoco.MjSpec.from_string(self._xml)
+        return mujoco.MjSpec.from_file(str(self._path or self.source))
 
     # ------------------------------------------------------------------ validation
     def _check_joints(self) -> None:
