@@ -67,7 +67,7 @@ CONTACT = f"{GRASP}.contacts[1]"
 # (case id, mutation of a valid document, substrings the message must contain besides the path)
 BAD_FILES: list[tuple[str, Callable[[dict[str, Any]], None], tuple[str, ...]]] = [
     ("wrong-format", lambda d: d.update(format="underact.pool"), ("format", "'underact.pool'")),
-    ("wrong-version", lambda d: d.update(version=2), ("version", "2")),
+    ("wrong-version", lambda d: d.update(version=3), ("version", "3")),
     ("missing-grasps", lambda d: d.pop("grasps"), ("'grasps'",)),
     ("duplicate-ids", _bad_grasp(lambda g: g.update(id="g0")), ("grasps[1]", "'g0'",
                                                                 "duplicate")),

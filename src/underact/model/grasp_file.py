@@ -7,10 +7,9 @@ error names the file, the grasp (index and id) and the field, e.g.
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -18,15 +17,17 @@ from typing import Any, TypeVar
 import numpy as np
 
 from underact.atomic import write_json_atomic
-from underact.exceptions import GraspFileError, InputError, format_choices
+from underact.model.file_fields import Where, check_fields, get_field, guarded, numbers
 from underact.model.grasp import Contact, ContactType, Grasp, GraspObject
+from underact.model.pool import RECORD_FIELDS, GraspRecord, ObjectRef
 from underact.model.pose import Pose
 
-__all__ = ["FORMAT", "VERSION", "GraspSet", "grasp_to_dict", "load_grasps", "save_grasps",
-           "sha256_file"]
+__all__ = ["FORMAT", "READABLE_VERSIONS", "VERSION", "GraspSet", "grasp_to_dict", "load_grasps",
+           "save_grasp_set", "save_grasps", "sha256_file"]
 
 FORMAT = "underact.grasps"
-VERSION = 1
+VERSION = 2  # the newest version this module writes (version 1 files carry no pool fields)
+READABLE_VERSIONS = (1, 2)
 _T = TypeVar("_T")
 
 
@@ -44,13 +45,22 @@ class GraspSet:
     hand_sha256
         Recorded sha256 of the hand file, or None.
     metadata
-        Free-form ``metadata`` object of the file (provenance, comments).
+        Free-form ``metadata`` object of the file (comments).
+    objects
+        Pool files (version 2): the objects by name (:class:`ObjectRef`).
+    records
+        Pool files: per grasp id, its quality, approach and transpose origin.
+    provenance
+        Pool files: command, underact version, seed and parameters that made the pool.
     """
 
     grasps: tuple[Grasp, ...]
     hand_path: Path | None = None
     hand_sha256: str | None = None
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    objects: Mapping[str, ObjectRef] = field(default_factory=dict)
+    records: Mapping[str, GraspRecord] = field(default_factory=dict)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.grasps)
@@ -64,124 +74,78 @@ def sha256_file(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-class _Where:
-    """Builds field paths for error messages."""
-
-    def __init__(self, source: str, prefix: str = "") -> None:
-        self.source, self.prefix = source, prefix
-
-    def at(self, part: str) -> _Where:
-        joiner = "" if part.startswith("[") or not self.prefix else "."
-        return _Where(self.source, f"{self.prefix}{joiner}{part}")
-
-    def error(self, message: str) -> GraspFileError:
-        return GraspFileError(f"{self.source}: {self.prefix}: {message}" if self.prefix
-                              else f"{self.source}: {message}")
-
-
-def _get(obj: Mapping[str, Any], key: str, where: _Where, kind: type | tuple[type, ...],
-         default: Any = ...) -> Any:
-    if key not in obj:
-        if default is ...:
-            raise where.error(f"missing required field {key!r}")
-        return default
-    value = obj[key]
-    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-        names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
-        raise where.at(key).error(f"must be {names}, got {type(value).__name__} {value!r}")
-    return value
-
-
 _FIELDS = {
     "document": {"format", "version", "hand", "contact_defaults", "grasps", "metadata"},
     "hand": {"path", "sha256"},
     "contact_defaults": {"body", "point", "normal", "mu", "type", "torsional_mu"},
     "grasp": {"id", "base_pose", "joints", "object", "contacts"},
+    "pool document": {"objects", "provenance"},
     "object": {"name", "center_of_mass", "rho"},
     "base_pose": {"position", "quaternion"},
     "contact": {"body", "point", "normal", "mu", "type", "torsional_mu"},
 }
 
 
-def _check_fields(obj: Mapping[str, Any], kind: str, where: _Where) -> None:
-    """Reject unknown fields (a misspelt optional field would otherwise be silently ignored)."""
-    unknown = sorted(set(obj) - _FIELDS[kind])
-    if unknown:
-        hints = [difflib.get_close_matches(name, _FIELDS[kind], n=1) for name in unknown]
-        suggestion = "".join(f"; did you mean {h[0]!r} for {u!r}?" for u, h in
-                             zip(unknown, hints, strict=True) if h)
-        raise where.error(f"unknown {kind} fields {unknown}; valid fields: "
-                          f"{format_choices(_FIELDS[kind])}{suggestion}")
+def _check(obj: Mapping[str, Any], kind: str, where: Where) -> None:
+    check_fields(obj, _FIELDS[kind], kind, where)
 
 
-def _guarded(where: _Where, build: Callable[[], _T]) -> _T:
-    """Re-raise model validation errors with the field path."""
-    try:
-        return build()
-    except InputError as err:
-        raise where.error(str(err)) from err
-
-
-def _numbers(value: Any, n: int, where: _Where) -> list[float]:
-    if (not isinstance(value, list) or len(value) != n
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)):
-        raise where.error(f"must be a list of {n} numbers, got {value!r}")
-    return [float(v) for v in value]
-
-
-def _parse_contact(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Contact:
+def _parse_contact(raw: Any, where: Where, defaults: Mapping[str, Any]) -> Contact:
     if not isinstance(raw, dict):
         raise where.error("must be an object")
-    _check_fields(raw, "contact", where)
+    _check(raw, "contact", where)
     merged = {**defaults, **raw}
-    body = _get(merged, "body", where, str)
-    point = _numbers(_get(merged, "point", where, list), 3, where.at("point"))
-    normal = _numbers(_get(merged, "normal", where, list), 3, where.at("normal"))
-    mu = float(_get(merged, "mu", where, (int, float)))
-    kind = _get(merged, "type", where, str, "point")
+    body = get_field(merged, "body", where, str)
+    point = numbers(get_field(merged, "point", where, list), 3, where.at("point"))
+    normal = numbers(get_field(merged, "normal", where, list), 3, where.at("normal"))
+    mu = float(get_field(merged, "mu", where, (int, float)))
+    kind = get_field(merged, "type", where, str, "point")
     if kind not in {t.value for t in ContactType}:
         raise where.at("type").error(f"must be 'point' or 'soft', got {kind!r}")
-    torsional = float(_get(merged, "torsional_mu", where, (int, float), 0.0))
-    return _guarded(where, lambda: Contact(body=body, point=np.array(point),
+    torsional = float(get_field(merged, "torsional_mu", where, (int, float), 0.0))
+    return guarded(where, lambda: Contact(body=body, point=np.array(point),
                                            normal=np.array(normal), mu=mu,
                                            type=ContactType(kind), torsional_mu=torsional))
 
 
-def _parse_grasp(raw: Any, where: _Where, defaults: Mapping[str, Any]) -> Grasp:
+def _parse_grasp(raw: Any, where: Where, defaults: Mapping[str, Any],
+                 version: int) -> tuple[Grasp, GraspRecord | None]:
     if not isinstance(raw, dict):
         raise where.error("must be an object")
-    grasp_id = _get(raw, "id", where, str)
-    where = _Where(where.source, f"{where.prefix} (id {grasp_id!r})")
-    _check_fields(raw, "grasp", where)
-    joints = _get(raw, "joints", where, dict)
+    grasp_id = get_field(raw, "id", where, str)
+    where = Where(where.source, f"{where.prefix} (id {grasp_id!r})")
+    allowed = _FIELDS["grasp"] | (RECORD_FIELDS if version >= 2 else set())
+    check_fields(raw, allowed, "grasp", where)
+    joints = get_field(raw, "joints", where, dict)
     for name, value in joints.items():
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise where.at("joints").at(name).error(f"must be a number, got {value!r}")
-    obj = _get(raw, "object", where, dict)
+    obj = get_field(raw, "object", where, dict)
     obj_where = where.at("object")
-    _check_fields(obj, "object", obj_where)
-    center = _numbers(_get(obj, "center_of_mass", obj_where, list), 3,
+    _check(obj, "object", obj_where)
+    center = numbers(get_field(obj, "center_of_mass", obj_where, list), 3,
                       obj_where.at("center_of_mass"))
-    rho = float(_get(obj, "rho", obj_where, (int, float)))
-    name = _get(obj, "name", obj_where, str, "object")
-    grasp_object = _guarded(obj_where, lambda: GraspObject(name=name,
+    rho = float(get_field(obj, "rho", obj_where, (int, float)))
+    name = get_field(obj, "name", obj_where, str, "object")
+    grasp_object = guarded(obj_where, lambda: GraspObject(name=name,
                                                            center_of_mass=np.array(center),
                                                            rho=rho))
-    pose_raw = _get(raw, "base_pose", where, dict, {})
+    pose_raw = get_field(raw, "base_pose", where, dict, {})
     pose_where = where.at("base_pose")
-    _check_fields(pose_raw, "base_pose", pose_where)
-    position = _numbers(_get(pose_raw, "position", pose_where, list, [0.0, 0.0, 0.0]), 3,
+    _check(pose_raw, "base_pose", pose_where)
+    position = numbers(get_field(pose_raw, "position", pose_where, list, [0.0, 0.0, 0.0]), 3,
                         pose_where.at("position"))
-    quaternion = _numbers(_get(pose_raw, "quaternion", pose_where, list, [1.0, 0.0, 0.0, 0.0]),
+    quaternion = numbers(get_field(pose_raw, "quaternion", pose_where, list, [1.0, 0.0, 0.0, 0.0]),
                           4, pose_where.at("quaternion"))
-    pose = _guarded(pose_where, lambda: Pose(np.array(position), np.array(quaternion)))
-    contacts_raw = _get(raw, "contacts", where, list)
+    pose = guarded(pose_where, lambda: Pose(np.array(position), np.array(quaternion)))
+    contacts_raw = get_field(raw, "contacts", where, list)
     if not contacts_raw:
         raise where.at("contacts").error("must list at least one contact")
     contacts = tuple(_parse_contact(c, where.at(f"contacts[{i}]"), defaults)
                      for i, c in enumerate(contacts_raw))
-    return _guarded(where, lambda: Grasp(id=grasp_id, joint_values=joints, object=grasp_object,
+    grasp = guarded(where, lambda: Grasp(id=grasp_id, joint_values=joints, object=grasp_object,
                                          contacts=contacts, base_pose=pose))
+    return grasp, GraspRecord.from_grasp_dict(raw, where)
 
 
 def load_grasps(path: str | Path) -> GraspSet:
@@ -193,7 +157,7 @@ def load_grasps(path: str | Path) -> GraspSet:
         Missing file, invalid JSON, wrong format/version, or any invalid field.
     """
     path = Path(path)
-    where = _Where(str(path))
+    where = Where(str(path))
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as err:
@@ -208,28 +172,52 @@ def load_grasps(path: str | Path) -> GraspSet:
     if document.get("format") != FORMAT:
         raise where.at("format").error(f"must be {FORMAT!r}, got {document.get('format')!r}")
     version = document.get("version")
-    if not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
-        raise where.at("version").error(f"this underact reads version {VERSION}, got "
-                                        f"{document.get('version')!r}")
-    _check_fields(document, "document", where)
-    defaults = _get(document, "contact_defaults", where, dict, {})
-    _check_fields(defaults, "contact_defaults", where.at("contact_defaults"))
-    grasps_raw = _get(document, "grasps", where, list)
-    grasps = tuple(_parse_grasp(g, where.at(f"grasps[{i}]"), defaults)
-                   for i, g in enumerate(grasps_raw))
+    if (not isinstance(version, int) or isinstance(version, bool)
+            or version not in READABLE_VERSIONS):
+        raise where.at("version").error(
+            f"this underact reads versions {list(READABLE_VERSIONS)}, got {version!r}")
+    allowed = _FIELDS["document"] | (_FIELDS["pool document"] if version >= 2 else set())
+    check_fields(document, allowed, "document", where)
+    defaults = get_field(document, "contact_defaults", where, dict, {})
+    _check(defaults, "contact_defaults", where.at("contact_defaults"))
+    objects = _parse_objects(get_field(document, "objects", where, dict, {}),
+                             where.at("objects"))
+    grasps_raw = get_field(document, "grasps", where, list)
+    parsed = [_parse_grasp(g, where.at(f"grasps[{i}]"), defaults, version)
+              for i, g in enumerate(grasps_raw)]
+    grasps = tuple(grasp for grasp, _ in parsed)
     _check_unique_ids(grasps, where)
-    hand = _get(document, "hand", where, dict, {})
-    _check_fields(hand, "hand", where.at("hand"))
-    hand_path = _get(hand, "path", where.at("hand"), str, None)
+    _check_object_names(grasps, objects, where)
+    hand = get_field(document, "hand", where, dict, {})
+    _check(hand, "hand", where.at("hand"))
+    hand_path = get_field(hand, "path", where.at("hand"), str, None)
     return GraspSet(
         grasps=grasps,
         hand_path=(path.parent / hand_path).resolve() if hand_path else None,
-        hand_sha256=_get(hand, "sha256", where.at("hand"), str, None),
-        metadata=_get(document, "metadata", where, dict, {}),
+        hand_sha256=get_field(hand, "sha256", where.at("hand"), str, None),
+        metadata=get_field(document, "metadata", where, dict, {}),
+        objects=objects,
+        records={g.id: r for g, r in parsed if r is not None},
+        provenance=get_field(document, "provenance", where, dict, {}),
     )
 
 
-def _check_unique_ids(grasps: Sequence[Grasp], where: _Where) -> None:
+def _parse_objects(raw: Mapping[str, Any], where: Where) -> dict[str, ObjectRef]:
+    return {name: ObjectRef.from_dict(name, entry, where.at(name)) for name, entry in raw.items()}
+
+
+def _check_object_names(grasps: Sequence[Grasp], objects: Mapping[str, ObjectRef],
+                        where: Where) -> None:
+    if not objects:
+        return
+    for index, grasp in enumerate(grasps):
+        if grasp.object.name not in objects:
+            raise where.at(f"grasps[{index}] (id {grasp.id!r}).object.name").error(
+                f"object {grasp.object.name!r} is not in the file's objects table "
+                f"({', '.join(sorted(objects))})")
+
+
+def _check_unique_ids(grasps: Sequence[Grasp], where: Where) -> None:
     seen: set[str] = set()
     for index, grasp in enumerate(grasps):
         if grasp.id in seen:
@@ -260,14 +248,36 @@ def grasp_to_dict(grasp: Grasp) -> dict[str, Any]:
 
 def save_grasps(path: str | Path, grasps: Sequence[Grasp], *, hand_path: str | None = None,
                 hand_sha256: str | None = None,
-                metadata: Mapping[str, Any] | None = None) -> None:
-    """Write a grasp file atomically (a crash leaves either the old file or the new one)."""
-    document: dict[str, Any] = {"format": FORMAT, "version": VERSION}
+                metadata: Mapping[str, Any] | None = None,
+                objects: Mapping[str, ObjectRef] | None = None,
+                records: Mapping[str, GraspRecord] | None = None,
+                provenance: Mapping[str, Any] | None = None) -> None:
+    """Write a grasp file atomically (a crash leaves either the old file or the new one).
+
+    Version 2 (a pool) when any of ``objects``, ``records`` or ``provenance`` is given, else
+    version 1.
+    """
+    pool = bool(objects or records or provenance)
+    document: dict[str, Any] = {"format": FORMAT, "version": 2 if pool else 1}
     if hand_path is not None:
         document["hand"] = {"path": hand_path}
         if hand_sha256 is not None:
             document["hand"]["sha256"] = hand_sha256
     if metadata:
         document["metadata"] = dict(metadata)
-    document["grasps"] = [grasp_to_dict(g) for g in grasps]
+    if provenance:
+        document["provenance"] = dict(provenance)
+    if objects:
+        document["objects"] = {name: ref.to_dict() for name, ref in objects.items()}
+    records = records or {}
+    document["grasps"] = [
+        {**grasp_to_dict(g), **(records[g.id].to_dict() if g.id in records else {})}
+        for g in grasps]
     write_json_atomic(path, document)
+
+
+def save_grasp_set(path: str | Path, grasp_set: GraspSet, *, hand_path: str | None = None) -> None:
+    """Write a :class:`GraspSet` (hand path given relative to the new file's folder)."""
+    save_grasps(path, grasp_set.grasps, hand_path=hand_path, hand_sha256=grasp_set.hand_sha256,
+                metadata=grasp_set.metadata, objects=grasp_set.objects,
+                records=grasp_set.records, provenance=grasp_set.provenance)
