@@ -1,0 +1,153 @@
+"""Contact detection in hand + object scenes, against contacts known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from underact.exceptions import GeometryError
+from underact.model.collision import CollisionPart
+from underact.model.hand import Hand
+from underact.model.household import builtin_object
+from underact.model.pose import Pose
+from underact.model.scene import Scene
+
+HALF = np.array([0.02, 0.03, 0.04])  # box half extents [m]
+PAD_RADIUS = 0.008
+
+
+def _pinch_hand(width: float = 0.15) -> Hand:
+    """Palm with two sphere pads on slide joints along x at z = −0.05 (palm frame)."""
+    return Hand.from_xml_string(f"""
+<mujoco>
+  <custom><text name="underact:closing" data="left:+1 right:-1"/></custom>
+  <worldbody>
+    <body name="palm">
+      <geom type="box" size="{width / 2} 0.01 0.005"/>
+      <body name="left_pad" pos="-{width / 2} 0 -0.05">
+        <joint name="left" type="slide" axis="1 0 0" range="0 0.07"/>
+        <geom type="sphere" size="{PAD_RADIUS}"/>
+      </body>
+      <body name="right_pad" pos="{width / 2} 0 -0.05">
+        <joint name="right" type="slide" axis="1 0 0" range="-0.07 0"/>
+        <geom type="sphere" size="{PAD_RADIUS}"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>""")
+
+
+def _box_scene(hand: Hand) -> Scene:
+    return Scene(hand, [CollisionPart(kind="box", size=tuple(HALF))], object_name="box")
+
+
+def test_pinch_on_a_box_gives_face_points_and_inward_normals() -> None:
+    hand = _pinch_hand()
+    scene = _box_scene(hand)
+    z = 0.01  # pads at height z, palm at z + 0.05
+    gap = 0.0002  # [m] pads this far from the faces
+    travel = 0.075 - HALF[0] - PAD_RADIUS - gap
+    scene.place(Pose(np.array([0.0, 0.005, z + 0.05])), np.array([travel, -travel]))
+    contacts = {c.body: c for c in scene.detect_contacts()}
+    assert set(contacts) == {"left_pad", "right_pad"}
+    left, right = contacts["left_pad"], contacts["right_pad"]
+    np.testing.assert_allclose(left.point, [-HALF[0], 0.005, z], atol=1e-4)
+    np.testing.assert_allclose(right.point, [HALF[0], 0.005, z], atol=1e-4)
+    np.testing.assert_allclose(left.normal, [1.0, 0.0, 0.0], atol=1e-6)  # hand → object
+    np.testing.assert_allclose(right.normal, [-1.0, 0.0, 0.0], atol=1e-6)
+    assert left.distance == pytest.approx(gap, abs=1e-9)
+
+
+def test_contacts_beyond_the_touch_distance_are_not_contacts() -> None:
+    hand = _pinch_hand()
+    scene = _box_scene(hand)
+    travel = 0.075 - HALF[0] - PAD_RADIUS - 0.003  # 3 mm away: within margin, not touching
+    scene.place(Pose(np.array([0.0, 0.0, 0.06])), np.array([travel, -travel]))
+    assert scene.detect_contacts() == []
+    assert np.min(scene.body_distances()) == pytest.approx(0.003, abs=1e-9)
+
+
+def test_box_corner_contacts_of_a_flat_palm_are_kept_and_face_down() -> None:
+    hand = _pinch_hand(width=0.03)  # palm 30 mm × 20 mm, narrower than the box top
+    scene = _box_scene(hand)
+    scene.place(Pose(np.array([0.0, 0.0, HALF[2] + 0.005 + 0.0001])), np.zeros(2))
+    contacts = scene.detect_contacts()
+    palm = [c for c in contacts if c.body == "palm"]
+    assert palm, "a palm resting on the box top must touch it"
+    for contact in palm:
+        np.testing.assert_allclose(contact.normal, [0.0, 0.0, -1.0], atol=1e-6)
+        assert contact.point[2] == pytest.approx(HALF[2], abs=1e-4)
+        assert np.all(np.abs(contact.point[:2]) <= [0.015 + 1e-6, 0.01 + 1e-6])
+
+
+def _ring_finger() -> Hand:
+    """A palm with one thin capsule finger along y (radius 5 mm), no joints to speak of."""
+    return Hand.from_xml_string("""
+<mujoco><worldbody><body name="palm">
+  <geom type="sphere" size="0.003"/>
+  <body name="finger"><joint name="j" type="slide" axis="0 0 1" range="0 0.01"/>
+    <geom type="capsule" fromto="0 -0.08 0 0 0.08 0" size="0.005"/></body>
+</body></worldbody></mujoco>""")
+
+
+def _mug_handle() -> tuple[np.ndarray, float, float]:
+    """Centre of the handle arc, its radius and the tube radius [m], object frame.
+
+    The mug (household docs): body radius 41 mm on the z axis of its construction frame, handle
+    six capsules (tube radius 6 mm) between points every 30° on an arc of radius 24 mm about
+    (x, z) = (44, 50) mm; the object frame is centred on its bounding box.
+    """
+    mug = builtin_object("mug")
+    axis_x = mug.bounds[0, 0] + 0.041
+    return np.array([axis_x + 0.044, 0.0, mug.bounds[0, 2] + 0.050]), 0.024, 0.006
+
+
+def test_a_finger_through_the_mug_handle_touches_nothing_but_its_hull_would() -> None:
+    mug = builtin_object("mug")
+    centre, _, _ = _mug_handle()
+    body_surface = centre[0] - 0.044 + 0.041
+    hole = np.array([body_surface + 0.0105, 0.0, centre[2]])  # mid-way, 21 mm hole
+    hand = _ring_finger()
+    scene = Scene(hand, mug.collision_parts(), object_name="mug")
+    scene.place(Pose(hole), np.zeros(1))
+    assert scene.detect_contacts() == []
+    assert np.all(scene.body_distances() > 0.002)
+    hull = mug.mesh.convex_hull
+    hull_part = CollisionPart(kind="mesh", vertices=np.asarray(hull.vertices),
+                              faces=np.asarray(hull.faces))
+    hull_scene = Scene(hand, [hull_part], object_name="mug hull")
+    hull_scene.place(Pose(hole), np.zeros(1))
+    assert np.min(hull_scene.body_distances()) < -0.005  # the hull fills the hole
+
+
+def test_a_finger_pressed_on_the_handle_touches_its_two_inner_chords() -> None:
+    """Finger axis on the arc's symmetry line, 0.2 mm from the chords at ±15°.
+
+    The chords between the arc points at 0° and ±30° lie at 24·cos 15° from the arc centre with
+    normals at ±15°; a finger axis at (centre + s, z_c) is (24 mm − s)·cos 15° from both, so
+    surfaces are g apart for s = 24 mm − (6 + 5 mm + g)/cos 15°.
+    """
+    mug = builtin_object("mug")
+    centre, arc_radius, tube = _mug_handle()
+    finger_radius, gap = 0.005, 0.0002
+    tilt = np.radians(15.0)
+    s = arc_radius - (tube + finger_radius + gap) / np.cos(tilt)
+    axis = centre + [s, 0.0, 0.0]
+    scene = Scene(_ring_finger(), mug.collision_parts(), object_name="mug")
+    scene.place(Pose(axis), np.zeros(1))
+    contacts = sorted(scene.detect_contacts(), key=lambda c: c.normal[2])
+    assert [c.body for c in contacts] == ["finger", "finger"]
+    for contact, sign in zip(contacts, (-1.0, 1.0), strict=True):
+        normal = np.array([np.cos(tilt), 0.0, sign * np.sin(tilt)])
+        np.testing.assert_allclose(contact.normal, normal, atol=1e-6)
+        expected = axis + (finger_radius + gap) * normal
+        np.testing.assert_allclose(contact.point[[0, 2]], expected[[0, 2]], atol=1e-4)
+        assert contact.distance == pytest.approx(gap, abs=1e-6)
+
+
+def test_scene_rejects_empty_parts_and_bad_margin() -> None:
+    hand = _pinch_hand()
+    with pytest.raises(GeometryError, match="no collision parts"):
+        Scene(hand, [], object_name="nothing")
+    with pytest.raises(GeometryError, match="margin"):
+        Scene(hand, [CollisionPart(kind="sphere", size=(0.01,))], object_name="s", margin=0.0)
