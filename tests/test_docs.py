@@ -23,6 +23,16 @@ def test_readme_python_blocks_run(index):
          {})
 
 
+DOC_PAGES = sorted((ROOT / "docs").glob("*.md"))
+DOC_BLOCKS = [(page, i) for page in DOC_PAGES for i in range(len(python_blocks(page)))]
+
+
+@pytest.mark.parametrize(("page", "index"), DOC_BLOCKS,
+                         ids=[f"{p.name}-{i}" for p, i in DOC_BLOCKS])
+def test_docs_python_blocks_run(page, index):
+    exec(compile(python_blocks(page)[index], f"{page.name} block {index}", "exec"), {})
+
+
 def test_docstring_examples_run():
     failures, tried = doctest.testmod(underact.analysis.equilibrium, optionflags=doctest.ELLIPSIS)
     assert tried > 0 and failures == 0

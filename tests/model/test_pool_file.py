@@ -101,3 +101,13 @@ def test_bad_pool_files_name_the_file_grasp_and_field(
     assert message.startswith(str(path))
     for needle in needles:
         assert needle in message, (needle, message)
+
+
+def test_an_uncomputed_epsilon_linf_round_trips_as_null(tmp_path: Path) -> None:
+    grasp = demo_grasps()[0]
+    record = GraspRecord(quality=QualityRecord(force_closure=True, epsilon_l1=0.1,
+                                               epsilon_linf=None))
+    path = tmp_path / "pool.json"
+    save_grasps(path, [grasp], records={grasp.id: record})
+    assert json.loads(path.read_text())["grasps"][0]["quality"]["epsilon_linf"] is None
+    assert load_grasps(path).records[grasp.id] == record

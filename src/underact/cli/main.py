@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from underact.exceptions import InputError, UnderactError
+from underact.cli.common import EXIT_ERROR, EXIT_NOT_STABLE, STATE, console, guard, make_folder
 
 app = typer.Typer(
     name="underact",
@@ -25,14 +25,22 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-_state: dict[str, bool] = {"debug": False}
-EXIT_ERROR, EXIT_NOT_STABLE = 1, 3
+
+
+def _register_subcommands() -> None:
+    from underact.cli.pool_cmd import objects_app, pool_app
+
+    app.add_typer(pool_app, name="pool")
+    app.add_typer(objects_app, name="objects")
+
+
+_register_subcommands()
 
 
 @app.callback()
 def _root(debug: Annotated[bool, typer.Option(
         "--debug", help="Show tracebacks for underact errors.")] = False) -> None:
-    _state["debug"] = debug
+    STATE["debug"] = debug
 
 
 TendonForce = Annotated[list[str] | None, typer.Option(
@@ -91,7 +99,7 @@ def analyze(
                               friction_edges=friction_edges, as_json=as_json, out=out,
                               details=details, fail_on_unstable=fail_on_unstable)
 
-    _guard(run)
+    guard(run)
 
 
 @app.command()
@@ -107,7 +115,7 @@ def demo(
         from underact.model.demo import DEMO_TENSION_N, demo_grasps, demo_hand_xml
         from underact.model.grasp_file import save_grasps
 
-        _make_folder(out)
+        make_folder(out)
         hand_path, grasps_path = out / "planar_gripper.xml", out / "grasps.json"
         write_text_atomic(hand_path, demo_hand_xml())
         save_grasps(grasps_path, demo_grasps(), hand_path=hand_path.name,
@@ -121,7 +129,7 @@ def demo(
                               friction_edges=8, as_json=as_json, out=None, details=False,
                               fail_on_unstable=False)
 
-    _guard(run)
+    guard(run)
 
 
 @app.command()
@@ -133,10 +141,10 @@ def hand(
         from underact.cli.render import render_hand
         from underact.model.hand import Hand
 
-        render_hand(Hand.from_file(hand_file), _console())
+        render_hand(Hand.from_file(hand_file), console())
         return 0
 
-    _guard(run)
+    guard(run)
 
 
 @app.command()
@@ -174,7 +182,7 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
     if as_json:
         sys.stdout.write(json.dumps(document, indent=2) + "\n")
     else:
-        render_results(results, _console(), details=details)
+        render_results(results, console(), details=details)
     failed = [r.grasp_id for r in results if r.verdict is Verdict.INDETERMINATE]
     if failed:
         Console(stderr=True).print(f"[red]error:[/] the solver gave no answer for {failed}")
@@ -182,19 +190,6 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
     if fail_on_unstable and any(r.verdict is not Verdict.STABLE for r in results):
         return EXIT_NOT_STABLE
     return 0
-
-
-def _guard(run: Any) -> None:
-    """Run a command body; an UnderactError becomes exit code 1 with a one-line message."""
-    try:
-        code = run()
-    except UnderactError as err:
-        if _state["debug"]:
-            raise
-        _print_error(err)
-        raise typer.Exit(EXIT_ERROR) from None
-    if code:
-        raise typer.Exit(code)
 
 
 def _warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path) -> None:
@@ -218,22 +213,6 @@ def _prepare_backend(backend: str) -> None:
     with Console(stderr=True).status("loading the QP kernel (compiled once per install, "
                                      "about 15 s)"):
         warm_up()
-
-
-def _make_folder(folder: Path) -> None:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise InputError(f"{folder}: cannot create the output folder: {err.strerror}") from err
-
-
-def _console() -> Console:
-    """Stdout console; 120 columns when not writing to a terminal (logs, pipes)."""
-    return Console() if sys.stdout.isatty() else Console(width=120)
-
-
-def _print_error(err: Exception) -> None:
-    sys.stderr.write(f"error: {type(err).__name__}: {err}\n")
 
 
 def main() -> None:

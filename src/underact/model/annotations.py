@@ -137,9 +137,10 @@ def make_symmetry(pairs: Mapping[str, str], rotation: FloatArray | list[float],
     """Validate a joint pairing and a rotation into a :class:`Symmetry` (pairs go both ways)."""
     joint_map = {name: name for name in hand.joint_names}
     for a, b in pairs.items():
-        if b not in hand.joint_names:
-            raise ModelError(f"{hand.source}: symmetry: unknown joint {b!r}; joints are "
-                             f"{format_choices(hand.joint_names)}")
+        for name in (a, b):
+            if name not in joint_map:
+                raise ModelError(f"{hand.source}: symmetry: unknown joint {name!r}; joints "
+                                 f"are {format_choices(hand.joint_names)}")
         for x, y in ((a, b), (b, a)):
             if joint_map[x] not in (x, y):
                 raise ModelError(f"{hand.source}: symmetry: joint {x!r} is paired twice")

@@ -50,8 +50,8 @@ from underact.model.collision import CollisionPart, mesh_sha256
 from underact.model.objects import MeshObject
 from underact.typed import FloatArray
 
-__all__ = ["BUILTIN_OBJECTS", "WALL_SECTORS", "BuiltinSpec", "builtin_names", "builtin_object",
-           "primitive_surface"]
+__all__ = ["BUILTIN_OBJECTS", "PAPER_OBJECTS", "POOL_OBJECTS", "WALL_SECTORS", "BuiltinSpec",
+           "builtin_names", "builtin_object", "primitive_surface"]
 
 WALL_SECTORS = 32
 """Convex pieces around one hollow slab of a vessel wall (divides the 64 mesh sections)."""
@@ -341,6 +341,15 @@ BUILTIN_OBJECTS: MappingProxyType[str, BuiltinSpec] = MappingProxyType(dict([
           "(2 mm wall); glass", _wine_glass),
 ]))
 """Built-in objects by name (see the module docstring for frames and collision parts)."""
+
+
+PAPER_OBJECTS = ("glass", "flask", "toy_plane", "mug", "telephone_receiver")
+"""The paper's five objects (its Harvard-hand study)."""
+
+POOL_OBJECTS = (*PAPER_OBJECTS, "bottle", "can", "box", "ball", "banana", "hammer",
+                "screwdriver", "book", "cup", "apple")
+"""The 15-object set of the two-finger gripper pool: everything a 94 mm aperture can hold (the
+150 mm bowl and the wine glass are left out)."""
 
 
 def builtin_names() -> tuple[str, ...]:

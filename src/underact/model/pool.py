@@ -120,12 +120,13 @@ class QualityRecord:
     force_closure
         The contacts' wrench space contains the origin in its interior.
     epsilon_l1, epsilon_linf
-        Ferrari–Canny ε, sum-of-normal-forces and max-normal-force bounded (0 without closure).
+        Ferrari–Canny ε, sum-of-normal-forces and max-normal-force bounded (0 without closure);
+        ``epsilon_linf`` is None (JSON null) when it was not computed.
     """
 
     force_closure: bool
     epsilon_l1: float
-    epsilon_linf: float
+    epsilon_linf: float | None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
@@ -139,13 +140,17 @@ class QualityRecord:
             raise where.error("must be an object")
         check_fields(raw, QUALITY_FIELDS, "quality", where)
         closure = get_field(raw, "force_closure", where, bool)
-        values = []
+        values: list[float | None] = []
         for key in ("epsilon_l1", "epsilon_linf"):
+            if key == "epsilon_linf" and raw.get(key, 0.0) is None:
+                values.append(None)
+                continue
             value = float(get_field(raw, key, where, (int, float)))
             if not (math.isfinite(value) and value >= 0):
                 raise where.at(key).error(f"must be a finite number ≥ 0, got {value!r}")
             values.append(value)
-        return cls(force_closure=closure, epsilon_l1=values[0], epsilon_linf=values[1])
+        return cls(force_closure=closure, epsilon_l1=float(values[0] or 0.0),
+                   epsilon_linf=values[1])
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -1,0 +1,48 @@
+"""Helpers shared by the CLI's commands: error guard, consoles, folders."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+
+from underact.exceptions import InputError, UnderactError
+
+EXIT_ERROR, EXIT_NOT_STABLE = 1, 3
+STATE: dict[str, bool] = {"debug": False}
+
+
+def guard(run: Any) -> None:
+    """Run a command body; an UnderactError becomes exit code 1 with a one-line message."""
+    try:
+        code = run()
+    except UnderactError as err:
+        if STATE["debug"]:
+            raise
+        print_error(err)
+        raise typer.Exit(EXIT_ERROR) from None
+    if code:
+        raise typer.Exit(code)
+
+
+def make_folder(folder: Path) -> None:
+    """Create ``folder`` (and parents); failure is an InputError naming it."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"{folder}: cannot create the output folder: {err.strerror}") from err
+
+
+def console() -> Console:
+    """Stdout console; 120 columns when not writing to a terminal (logs, pipes)."""
+    return Console() if sys.stdout.isatty() else Console(width=120)
+
+
+def print_error(err: Exception) -> None:
+    """One line on stderr: ``error: Type: message``."""
+    sys.stderr.write(f"error: {type(err).__name__}: {err}\n")
+
+
