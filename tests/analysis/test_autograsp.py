@@ -139,3 +139,20 @@ def test_an_approach_that_misses_the_object_returns_none() -> None:
 def test_closing_settings_must_be_positive(field: str) -> None:
     with pytest.raises(InputError, match=field):
         ClosingSettings(**{field: 0.0})
+
+
+def test_a_pad_sliding_past_the_object_at_a_small_gap_does_not_stall_the_approach() -> None:
+    """Conservative advancement alone would move by gap − touch/2 = 0.35 mm per step here."""
+    hand = _pinch_hand()
+    half_z = 0.04
+    scene = Scene(hand, [CollisionPart(kind="box", size=(A, 0.03, half_z))], object_name="box")
+    annotations = HandAnnotations.of(hand)
+    pad_gap = TOUCH + 0.0001  # the left pad slides down the −x face this far from it
+    travel = 0.075 - 0.008 - A - pad_gap
+    posture = np.array([travel, 0.0])
+    start = Pose(np.array([0.0, 0.0, half_z + 0.005 + 0.15]))  # palm 150 mm above the top
+    settings = ClosingSettings(max_approach_moves=100)  # the last 50 mm: 143 moves of 0.35 mm
+    pose = approach_until_contact(scene, start, np.array([0.0, 0.0, -1.0]), posture,
+                                  max_travel=0.5, settings=settings)
+    assert pose is not None
+    assert 0.0 <= pose.position[2] - 0.005 - half_z <= TOUCH  # stopped by the palm

@@ -10,8 +10,10 @@ convex parts).
 
 The approach moves the palm along the approach line by *conservative advancement*: MuJoCo's
 smallest hand–object distance D bounds how far a pure translation can go before touching, so each
-move is ``D − touch/2`` (or the detection margin when nothing is within it), which needs no
-bisection and cannot tunnel through thin parts.
+move is ``D − touch/2`` (or the detection margin when nothing is within it), but at least
+``min_approach_move`` (1 mm) so that a link sliding past the object at a small gap does not
+creep; a move that ends in penetration is bisected back to the first touch. Parts thinner than
+1 mm could be tunnelled through; none of the built-ins has one.
 """
 
 from __future__ import annotations
@@ -44,15 +46,19 @@ class ClosingSettings:
         Halvings allowed to locate a touch within a step.
     max_approach_moves
         Conservative-advancement moves before the approach gives up.
+    min_approach_move
+        [m] > 0, smallest approach move: a link sliding along the object at a small gap would
+        otherwise creep; a move that overshoots into the object is bisected back.
     """
 
     joint_step: float = 0.02
     touch_distance: float = DEFAULT_TOUCH_DISTANCE
     bisection_iterations: int = 40
-    max_approach_moves: int = 400
+    max_approach_moves: int = 2000
+    min_approach_move: float = 0.001
 
     def __post_init__(self) -> None:
-        for name in ("joint_step", "touch_distance"):
+        for name in ("joint_step", "touch_distance", "min_approach_move"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise InputError(f"closing setting {name} must be > 0, got {value!r}")
@@ -100,18 +106,45 @@ def approach_until_contact(scene: Scene, start: Pose, direction: FloatArray,
     or already touches at ``start``.
     """
     touch = settings.touch_distance
-    travelled = 0.0
+    safe, travelled = 0.0, 0.0  # safe: the last travel known to be free of penetration
     for _ in range(settings.max_approach_moves):
-        pose = Pose(start.position + travelled * direction, start.quaternion)
-        scene.place(pose, posture)
-        gap = float(np.min(scene.body_distances()))
+        gap = _translated_gap(scene, start, direction, travelled, posture)
+        if gap < 0.0:
+            return None if travelled == 0.0 else _bisect_travel(
+                scene, start, direction, posture, safe, travelled, settings)
         if gap <= touch:
-            return pose if travelled > 0 and gap >= 0 else None
-        move = scene.margin if not np.isfinite(gap) else max(gap - 0.5 * touch, 0.5 * touch)
-        travelled += move
+            return None if travelled == 0.0 else _translated(start, direction, travelled)
+        safe = travelled
+        move = scene.margin if not np.isfinite(gap) else gap - 0.5 * touch
+        travelled += max(move, settings.min_approach_move)
         if travelled > max_travel:
             return None
     return None
+
+
+def _translated(start: Pose, direction: FloatArray, travel: float) -> Pose:
+    return Pose(start.position + travel * direction, start.quaternion)
+
+
+def _translated_gap(scene: Scene, start: Pose, direction: FloatArray, travel: float,
+                    posture: FloatArray) -> float:
+    scene.place(_translated(start, direction, travel), posture)
+    return float(np.min(scene.body_distances()))
+
+
+def _bisect_travel(scene: Scene, start: Pose, direction: FloatArray, posture: FloatArray,
+                   low: float, high: float, settings: ClosingSettings) -> Pose:
+    """The travel in (low, high) where the first touch is within ``[0, touch_distance]``."""
+    for _ in range(settings.bisection_iterations):
+        middle = 0.5 * (low + high)
+        gap = _translated_gap(scene, start, direction, middle, posture)
+        if gap < 0.0:
+            high = middle
+        elif gap <= settings.touch_distance:
+            return _translated(start, direction, middle)
+        else:
+            low = middle
+    return _translated(start, direction, low)  # grazing: the last pose without penetration
 
 
 def close_fully_actuated(scene: Scene, base_pose: Pose, annotations: HandAnnotations, *,
