@@ -102,7 +102,8 @@ class PoolStats:
     missed
         Approaches that never touched the object.
     rejected
-        Closed grasps without force closure or below ``min_epsilon``.
+        Closed grasps without contacts (a grazing first touch), without force closure, or
+        below ``min_epsilon``.
     kept
         Grasps in the pool.
     """
@@ -244,30 +245,31 @@ def _run_task(task: _Task) -> _Outcome:
         if pose is None:
             missed += 1
             continue
-        grasp, record = _close(scene, pose, annotations, approach, obj, grasp_object, settings)
-        if record is None:
+        kept = _close(scene, pose, annotations, approach, obj, grasp_object, settings)
+        if kept is None:
             rejected += 1
             continue
-        grasps.append(grasp)
-        records.append(record)
+        grasps.append(kept[0])
+        records.append(kept[1])
     return _Outcome(tuple(grasps), tuple(records), missed, rejected, len(task.approaches))
 
 
 def _close(scene: Scene, pose: Pose, annotations: HandAnnotations, approach: Approach,
            obj: MeshObject, grasp_object: GraspObject,
-           settings: PoolSettings) -> tuple[Grasp, GraspRecord | None]:
+           settings: PoolSettings) -> tuple[Grasp, GraspRecord] | None:
+    """The closed grasp and its record, or None when it has no force closure (or no contact)."""
     closed = close_fully_actuated(scene, pose, annotations, settings=settings.closing)
+    if not closed.contacts:  # e.g. a grazing first touch that the closing fingers leave
+        return None
     hand = scene.hand
     grasp = Grasp(id=f"{obj.name}_{approach.id}",
                   joint_values=dict(zip(hand.joint_names, closed.joint_values.tolist(),
                                         strict=True)),
                   object=grasp_object, base_pose=closed.base_pose,
                   contacts=tuple(c.to_contact(obj.mu) for c in closed.contacts))
-    if not grasp.contacts:
-        return grasp, None
     quality = quality_of_grasp(grasp, num_edges=settings.friction_edges, linf=False)
     if not quality.force_closure or quality.epsilon_l1 < settings.min_epsilon:
-        return grasp, None
+        return None
     if settings.epsilon_linf:
         quality = quality_of_grasp(grasp, num_edges=settings.friction_edges)
     record = GraspRecord(quality=QualityRecord(force_closure=True,
