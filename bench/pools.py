@@ -1,4 +1,4 @@
-"""Pool-generation rate: the two-finger gripper on the 15-object household set.
+"""Pool-generation rate: the paper's two-finger gripper on the 15-object household set.
 
 Run ``.venv/bin/python bench/pools.py`` (about 1–3 min on 2 cores) or ``--quick`` (3 objects).
 Prints approaches/s and grasps/s with 1 worker and with ``--workers`` processes (default 2) in
@@ -24,8 +24,9 @@ from underact.model.household import POOL_OBJECTS, builtin_object
 QUICK_OBJECTS = ("can", "mug", "banana")
 
 
-def _run(objects: Sequence[str], settings: PoolSettings, workers: int) -> PoolResult:
-    hand = load_hand("two-finger")
+def _run(hand_name: str, objects: Sequence[str], settings: PoolSettings,
+         workers: int) -> PoolResult:
+    hand = load_hand(hand_name)
     meshes = [builtin_object(name) for name in objects]
     if workers == 1:
         return generate_pool(hand, meshes, settings=settings)
@@ -44,6 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 objects instead of 15")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--hand", default="paper-gripper", help="built-in hand or MJCF path")
     parser.add_argument("--spacing", type=float, default=0.03)
     parser.add_argument("--rolls", type=int, default=2)
     parser.add_argument("--no-linf", action="store_true", help="skip epsilon L-inf")
@@ -53,12 +55,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                             epsilon_linf=not args.no_linf)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {sys.version.split()[0]}")
-    print(f"objects ({len(objects)}): {', '.join(objects)}; spacing {args.spacing} m, "
+    print(f"hand {args.hand}; objects ({len(objects)}): {', '.join(objects)}; "
+          f"spacing {args.spacing} m, "
           f"{args.rolls} rolls, epsilon L-inf {'off' if args.no_linf else 'on'}")
     timings = {}
     for workers in sorted({1, args.workers}):
         start = time.perf_counter()
-        result = _run(objects, settings, workers)
+        result = _run(args.hand, objects, settings, workers)
         timings[workers] = (result, time.perf_counter() - start)
         print(_line(f"{workers} worker{'s' if workers > 1 else ''}", *timings[workers]))
     serial, serial_s = timings[1]

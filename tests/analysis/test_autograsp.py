@@ -146,7 +146,6 @@ def test_a_pad_sliding_past_the_object_at_a_small_gap_does_not_stall_the_approac
     hand = _pinch_hand()
     half_z = 0.04
     scene = Scene(hand, [CollisionPart(kind="box", size=(A, 0.03, half_z))], object_name="box")
-    annotations = HandAnnotations.of(hand)
     pad_gap = TOUCH + 0.0001  # the left pad slides down the −x face this far from it
     travel = 0.075 - 0.008 - A - pad_gap
     posture = np.array([travel, 0.0])

@@ -64,6 +64,11 @@ class FingerSpec:
         (6,), finger frame x and y axes in the palm frame.
     link_radius
         [m], capsule radius of the link geoms (visual/collision only).
+    link_box
+        ``(half_width, half_thickness)`` [m]: box link geoms instead of capsules, spanning
+        ``[link_gap, length − link_gap]`` along the link, ``half_width`` along the joint axis.
+    link_gap
+        [m], free space each side of a joint when ``link_box`` is set (the paper's joint radius r).
     site_spacing
         [m], distance s of spatial routing sites from the joint along the link.
     """
@@ -77,6 +82,8 @@ class FingerSpec:
     position: Sequence[float] = (0.0, 0.0, 0.0)
     xyaxes: Sequence[float] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     link_radius: float = 0.006
+    link_box: tuple[float, float] | None = None
+    link_gap: float = 0.0
     site_spacing: float = 0.015
     _n: int = field(init=False, default=0)
 
@@ -121,8 +128,7 @@ def _finger_bodies(finger: FingerSpec, tendon: TendonModel, indent: str) -> list
             f'range="{_fmt(finger.joint_range)}" stiffness="{finger.stiffness[j]:.12g}" '
             f'springref="{rest[j]:.12g}"/>'
         )
-        lines.append(f'{pad}  <geom type="capsule" fromto="0 0 0 {length:.12g} 0 0" '
-                     f'size="{finger.link_radius:.12g}" mass="0.01"/>')
+        lines.append(pad + "  " + _link_geom(finger, length))
         if tendon == "spatial":
             s = finger.site_spacing
             lines.append(f'{pad}  <site name="{finger.name}_in{j + 1}" '
@@ -135,6 +141,19 @@ def _finger_bodies(finger: FingerSpec, tendon: TendonModel, indent: str) -> list
     for j in reversed(range(finger.num_joints)):
         lines.append(indent + "  " * j + "</body>")
     return lines
+
+
+def _link_geom(finger: FingerSpec, length: float) -> str:
+    if finger.link_box is None:
+        return (f'<geom type="capsule" fromto="0 0 0 {length:.12g} 0 0" '
+                f'size="{finger.link_radius:.12g}" mass="0.01"/>')
+    half_length = 0.5 * length - finger.link_gap
+    if half_length <= 0:
+        raise ModelError(f"finger {finger.name!r}: link_gap {finger.link_gap} leaves no link "
+                         f"of length {length}")
+    width, thickness = finger.link_box
+    return (f'<geom type="box" pos="{0.5 * length:.12g} 0 0" '
+            f'size="{half_length:.12g} {width:.12g} {thickness:.12g}" mass="0.01"/>')
 
 
 def _base_sites(finger: FingerSpec, indent: str) -> list[str]:

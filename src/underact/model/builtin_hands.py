@@ -8,6 +8,10 @@
     finger tendons through a 1:1 pulley; springs 0.01 N·m/rad; joints 0–1.6 rad). Approach
     along the palm's −z axis; symmetric under a 180° roll about it. The pool gripper for
     household objects up to ≈ 90 mm across.
+``paper-gripper``
+    The paper's gripper (Fig 4) with its ad-hoc design: three 20 mm links per finger, joint
+    radius 5 mm, route offsets 5 mm, springs 1 N·mm/rad, fingers 100 mm apart
+    (:mod:`underact.model.gripper`).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from pathlib import Path
 from underact.exceptions import ModelError, format_choices
 from underact.model.builtin import FingerSpec, planar_hand_xml
 from underact.model.demo import demo_hand_xml
+from underact.model.gripper import GripperDesign, gripper_xml
 from underact.model.hand import Hand
 
 __all__ = ["BUILTIN_HANDS", "builtin_hand_xml", "load_hand", "two_finger_xml"]
@@ -42,6 +47,7 @@ def two_finger_xml() -> str:
 BUILTIN_HANDS: dict[str, Callable[[], str]] = {
     "planar-gripper": demo_hand_xml,
     "two-finger": two_finger_xml,
+    "paper-gripper": lambda: gripper_xml(GripperDesign.ad_hoc()),
 }
 
 
