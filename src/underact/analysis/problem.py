@@ -293,11 +293,13 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
         if not np.isfinite(tensor.sum()):  # one scan per chunk; the QPs then skip theirs
             raise ProblemDefinitionError(f"the {name} of this batch contains NaN or inf "
                                          "(a non-finite joint value, point or tension?)")
+    contact_at, generator_at = contact_start.tolist(), generator_start.tolist()
+    limit_at, scales = limits.start.tolist(), scale.tolist()  # Python ints: cheap per grasp
     return [
         _problem(part, b, maps, equality, rhs, objective, blocks, context, layout, limits,
-                 slice(contact_start[b], contact_start[b + 1]),
-                 slice(generator_start[b], generator_start[b + 1]), float(scale[b]),
-                 row_length[b])
+                 slice(contact_at[b], contact_at[b + 1]),
+                 slice(generator_at[b], generator_at[b + 1]),
+                 slice(limit_at[b], limit_at[b + 1]), scales[b], row_length[b])
         for b, part in enumerate(parts)
     ]
 
@@ -348,19 +350,21 @@ class _BatchLayout:
     betas: IntArray  # (B,) generators per grasp
     limits: IntArray  # (B,) limit reactions per grasp
     width: int  # columns of the batch tensor
+    beta_counts: list[int]  # betas as Python ints (numpy scalar indexing is slow per grasp)
+    limit_counts: list[int]
 
     def of_grasp(self, b: int) -> VariableLayout:
-        beta_end = self.prefix + int(self.betas[b])
+        beta_end = self.prefix + self.beta_counts[b]
         return VariableLayout(actuator=slice(0, self.num_free),
                               slack=slice(self.num_free, self.prefix),
                               beta=slice(self.prefix, beta_end),
-                              limit=slice(beta_end, beta_end + int(self.limits[b])))
+                              limit=slice(beta_end, beta_end + self.limit_counts[b]))
 
 
 def _layout(blocks: ActuationBlocks, betas: IntArray, limits: IntArray) -> _BatchLayout:
     prefix = blocks.num_free + blocks.slack_rows.shape[0]
     return _BatchLayout(blocks.num_free, prefix, betas, limits,
-                        prefix + int(np.max(betas + limits)))
+                        prefix + int(np.max(betas + limits)), betas.tolist(), limits.tolist())
 
 
 def _equality_rows(kinematics: KinematicsBatch, maps: ContactMaps,
@@ -394,7 +398,7 @@ def _equality_rows(kinematics: KinematicsBatch, maps: ContactMaps,
 def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
              rhs: FloatArray, objective: FloatArray, blocks: ActuationBlocks,
              context: _HandContext, layout: _BatchLayout, limits: _LimitColumns,
-             contacts: slice, columns: slice, scale: float,
+             contacts: slice, columns: slice, reactions: slice, scale: float,
              row_length: FloatArray) -> EquilibriumProblem:
     """Grasp b's problem, copied out of the batch tensors and trimmed to its own columns."""
     own = layout.of_grasp(b)
@@ -408,7 +412,6 @@ def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
                        certificate_bound=tolerances.certificate_force_ratio * scale,
                        check_finite=False)
     joint_names, tendon_names, actuator_names = context.names
-    reactions = slice(limits.start[b], limits.start[b + 1])
     return EquilibriumProblem(
         grasp_id=part.id, qp=qp, mode=blocks.mode, actuation_scale=scale,
         joint_row_length=row_length, layout=own, actuator_offset=blocks.offset,

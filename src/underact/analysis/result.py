@@ -230,11 +230,13 @@ def build_results(problems: Sequence[EquilibriumProblem],
     xs = [s.x if s.report.status is SolverStatus.OPTIMAL else np.full(p.qp.num_variables, np.nan)
           for p, s in zip(problems, solutions, strict=True)]
     contacts = _ContactOutcome.of(problems, xs)
+    starts, norms = contacts.contact_start.tolist(), contacts.wrench_norm.tolist()
     results = []
     for b, (problem, solution, x) in enumerate(zip(problems, solutions, xs, strict=True)):
         margin, bound = checked[b][1]
-        verdict = _verdict(problem, solution, float(contacts.wrench_norm[b]))
-        results.append(_result(problem, solution, verdict, x, margin, bound, contacts, b))
+        verdict = _verdict(problem, solution, norms[b])
+        results.append(_result(problem, solution, verdict, x, (margin, bound), contacts, b,
+                               slice(starts[b], starts[b + 1]), norms[b]))
     return results
 
 
@@ -326,10 +328,10 @@ def _verified(problem: EquilibriumProblem,
 
 
 def _result(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
-            x: FloatArray, margin: float, bound: float, contacts: _ContactOutcome,
-            b: int) -> EquilibriumResult:
+            x: FloatArray, proof: tuple[float, float], contacts: _ContactOutcome, b: int,
+            own: slice, wrench_norm: float) -> EquilibriumResult:
     layout = problem.layout
-    own = slice(contacts.contact_start[b], contacts.contact_start[b + 1])
+    margin, bound = proof
     actuators = problem.actuator_offset + x[layout.actuator] if problem.mode != "given" else \
         problem.actuator_offset.copy()
     limits = np.zeros(problem.num_joints) if not problem.limit_joint.size else np.bincount(
@@ -337,7 +339,6 @@ def _result(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
         minlength=problem.num_joints).astype(float)
     residual_force = contacts.residual_force[b]
     residual_torque = contacts.residual_torque[b]
-    wrench_norm = float(contacts.wrench_norm[b])
     return EquilibriumResult(
         grasp_id=problem.grasp_id, verdict=verdict, solver=solution.report,
         contact_bodies=problem.contact_bodies, contact_forces=contacts.forces[own],
