@@ -1,0 +1,1 @@
+"""Design: the global design QP over linearly entering parameters, and design cases."""

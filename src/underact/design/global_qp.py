@@ -1,0 +1,324 @@
+r"""The global design QP over a whole grasp pool (paper §4.3, eq 13–16).
+
+For grasps j = 1 … N with contact amplitudes β_j ≥ 0 and joint-limit reactions λ_j ≥ 0, and
+design parameters that enter the joint torques linearly — tendon-route parameters p and joint
+stiffnesses k — the QP is
+
+.. math::
+
+    \min_{β, λ, p, k}\; \sum_j \| H_j β_j − L_j λ_j − δ (B_j p + a_j) − S_j k \|^2
+    \quad\text{s.t.}\quad G_j β_j = 0,\; β_j, λ_j ≥ 0,\;
+    p_{min} ≤ p ≤ p_{max},\; k_{min} ≤ k ≤ k_{max},\; E p = e,\; F k = f
+
+with ``H_j = J_cᵀ D`` (joint torque per amplitude), ``G_j`` the grasp map (object equilibrium is
+exact, eq 13–14), ``δ(B_j p + a_j)`` the tendon torques (eq 9; δ the tendon force) and
+``S_j k`` the spring torques (``S_j = −diag(θ_j)`` for springs at rest at θ = 0). The residual of
+grasp j is its *unbalanced joint torque* (the paper's Fig 6).
+
+Normalisation: the problem without springs is homogeneous in (β, δ), so both sides need a
+scale. We follow the original: the tendon force is fixed, δ = 1 N, **and** each grasp's
+amplitudes sum to 1 (``amplitude_sum``; with unit normals that is 1 N of total normal contact
+force per grasp). Fixing δ alone is not enough — measured on the paper gripper's pool, the
+optimum then shrinks the tendon moment arms towards zero (l_i → −0.1 … −0.9 mm), because small
+tendon torques are easy to "balance" with small contact forces; fixing both scales makes the
+objective a mismatch between unit tendon and unit contact forces. ``amplitude_sum=None`` drops
+the second normalisation.
+
+Solved by Clarabel on the lifted form (t = residual, minimise ½‖t‖²), sparse; rows are scaled
+to N·mm and parameters to mm / N·mm/rad internally for conditioning.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from underact.exceptions import ProblemDefinitionError, SolverError
+from underact.typed import FloatArray
+
+__all__ = ["DesignBounds", "GlobalDesignResult", "GraspBlocks", "solve_global_design"]
+
+_TORQUE_SCALE = 1e3  # rows in N·mm
+_LENGTH_SCALE = 1e3  # p in mm
+_STIFFNESS_SCALE = 1e3  # k in N·mm/rad
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GraspBlocks:
+    """One grasp's matrices (module docstring), SI units.
+
+    Attributes
+    ----------
+    id
+        Grasp id.
+    hand_map
+        (nv, g) float, H = J_cᵀ D [N·m per unit amplitude].
+    grasp_map
+        (6, g) float, G [N per unit amplitude; torque rows over ρ].
+    limit_map
+        (nv, n_limit) float, L: +e_j for a lower limit, −e_j for an upper one.
+    route_matrix, route_offset
+        (nv, P) float [m/m] and (nv,) float [m]: tendon torque per newton ``B p + a``.
+    spring_matrix
+        (nv, K) float, S [rad]: spring torque ``S k``.
+    """
+
+    id: str
+    hand_map: FloatArray
+    grasp_map: FloatArray
+    limit_map: FloatArray
+    route_matrix: FloatArray
+    route_offset: FloatArray
+    spring_matrix: FloatArray
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DesignBounds:
+    """Bounds and linear equalities of the design parameters (SI units).
+
+    Attributes
+    ----------
+    p_min, p_max
+        (P,) float, [m]; equal entries fix a parameter.
+    k_min, k_max
+        (K,) float, [N·m/rad].
+    p_equality, p_rhs
+        (E, P) float and (E,) float [m]: ``E p = e`` (e.g. r + d = 25 mm, or a symmetric design).
+    k_equality, k_rhs
+        (F, K) float and (F,) float: ``F k = f``.
+    """
+
+    p_min: FloatArray
+    p_max: FloatArray
+    k_min: FloatArray
+    k_max: FloatArray
+    p_equality: FloatArray | None = None
+    p_rhs: FloatArray | None = None
+    k_equality: FloatArray | None = None
+    k_rhs: FloatArray | None = None
+
+    def check(self) -> None:
+        """Raise ProblemDefinitionError for inconsistent shapes or crossed bounds."""
+        for low, high, what in ((self.p_min, self.p_max, "p"), (self.k_min, self.k_max, "k")):
+            if np.shape(low) != np.shape(high) or np.ndim(low) != 1:
+                raise ProblemDefinitionError(f"{what} bounds must be 1-D of equal length")
+            if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+                raise ProblemDefinitionError(f"{what} bounds must be finite")
+            crossed = np.flatnonzero(np.asarray(low) > np.asarray(high))
+            if crossed.size:
+                raise ProblemDefinitionError(f"{what} bounds cross at indices {crossed.tolist()}")
+        for matrix, rhs, size, what in ((self.p_equality, self.p_rhs, len(self.p_min), "p"),
+                                        (self.k_equality, self.k_rhs, len(self.k_min), "k")):
+            if (matrix is None) != (rhs is None):
+                raise ProblemDefinitionError(f"{what} equality needs both matrix and rhs")
+            if matrix is not None and rhs is not None and (
+                    np.ndim(matrix) != 2 or np.shape(matrix)[1] != size
+                                       or np.shape(rhs) != (np.shape(matrix)[0],)):
+                raise ProblemDefinitionError(f"{what} equality must be (E, {size}) with (E,) rhs")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GlobalDesignResult:
+    """The optimal design and what it leaves unbalanced.
+
+    Attributes
+    ----------
+    p
+        (P,) float, [m]: route parameters.
+    k
+        (K,) float, [N·m/rad]: stiffnesses.
+    unbalanced_torque
+        (N,) float, [N·m]: per grasp, the norm of its joint-torque residual at the optimum.
+    objective
+        [N²·m²]: Σ_j ‖residual_j‖².
+    status
+        Clarabel's status string.
+    solve_time_s
+        [s].
+    grasp_ids
+        (N,) the grasps, in order.
+    """
+
+    p: FloatArray
+    k: FloatArray
+    unbalanced_torque: FloatArray
+    objective: float
+    status: str
+    solve_time_s: float
+    grasp_ids: tuple[str, ...]
+
+
+def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
+                        tendon_force: float = 1.0,
+                        amplitude_sum: float | None = 1.0) -> GlobalDesignResult:
+    """Solve the global QP (module docstring).
+
+    Parameters
+    ----------
+    tendon_force
+        δ [N] > 0.
+    amplitude_sum
+        [N] > 0: Σ β_j of every grasp, or None for free amplitudes (module docstring).
+
+    Raises
+    ------
+    ProblemDefinitionError
+        No grasps, inconsistent shapes or bounds.
+    SolverError
+        Clarabel did not reach an optimum. With free amplitudes the problem is always feasible
+        (β = 0); with ``amplitude_sum`` it is feasible when every grasp has force closure (the
+        pool's filter), as in the paper.
+    """
+    if not blocks:
+        raise ProblemDefinitionError("the global design QP needs at least one grasp")
+    bounds.check()
+    layout = _Layout.of(blocks, len(bounds.p_min), len(bounds.k_min))
+    start = time.perf_counter()
+    if amplitude_sum is not None and not amplitude_sum > 0:
+        raise ProblemDefinitionError(f"amplitude_sum must be > 0 N or None, got {amplitude_sum}")
+    x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum)
+    residual = _residuals(layout, blocks, x, tendon_force)
+    p = x[layout.p] / _LENGTH_SCALE
+    k = x[layout.k] / _STIFFNESS_SCALE
+    return GlobalDesignResult(p=p, k=k, unbalanced_torque=np.array(
+        [np.linalg.norm(r) for r in residual]), objective=float(sum(r @ r for r in residual)),
+        status=status, solve_time_s=time.perf_counter() - start,
+        grasp_ids=tuple(b.id for b in blocks))
+
+
+@dataclass(frozen=True, slots=True)
+class _Layout:
+    """Columns [β; λ; p; k; t] and the residual rows of every grasp."""
+
+    beta: list[slice]
+    limit: list[slice]
+    rows: list[slice]
+    p: slice
+    k: slice
+    t: slice
+    width: int
+
+    @classmethod
+    def of(cls, blocks: Sequence[GraspBlocks], n_p: int, n_k: int) -> _Layout:
+        column, beta, limit = 0, [], []
+        for block in blocks:
+            _check_block(block, n_p, n_k)
+            beta.append(slice(column, column + block.hand_map.shape[1]))
+            column += block.hand_map.shape[1]
+        for block in blocks:
+            limit.append(slice(column, column + block.limit_map.shape[1]))
+            column += block.limit_map.shape[1]
+        p = slice(column, column + n_p)
+        k = slice(p.stop, p.stop + n_k)
+        row, rows = 0, []
+        for block in blocks:
+            rows.append(slice(row, row + block.hand_map.shape[0]))
+            row += block.hand_map.shape[0]
+        t = slice(k.stop, k.stop + row)
+        return cls(beta, limit, rows, p, k, t, t.stop)
+
+
+def _check_block(block: GraspBlocks, n_p: int, n_k: int) -> None:
+    nv, g = block.hand_map.shape
+    shapes = {"grasp_map": (6, g), "route_matrix": (nv, n_p), "route_offset": (nv,),
+              "spring_matrix": (nv, n_k)}
+    for name, shape in shapes.items():
+        if np.shape(getattr(block, name)) != shape:
+            raise ProblemDefinitionError(f"grasp {block.id!r}: {name} has shape "
+                                         f"{np.shape(getattr(block, name))}, expected {shape}")
+    if np.shape(block.limit_map)[0] != nv:
+        raise ProblemDefinitionError(f"grasp {block.id!r}: limit_map needs {nv} rows")
+
+
+def _solve(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,
+           tendon_force: float, amplitude_sum: float | None) -> tuple[FloatArray, str]:
+    import clarabel
+
+    equality, rhs = _equalities(layout, blocks, bounds, tendon_force, amplitude_sum)
+    inequality, upper = _inequalities(layout, bounds)
+    n = layout.width
+    hessian = sp.csc_matrix((np.ones(layout.t.stop - layout.t.start),
+                             (np.arange(layout.t.start, layout.t.stop),) * 2), shape=(n, n))
+    constraints = sp.vstack([equality, inequality]).tocsc()
+    cones = [clarabel.ZeroConeT(equality.shape[0]),
+             clarabel.NonnegativeConeT(inequality.shape[0])]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(hessian, np.zeros(n), constraints,
+                                    np.concatenate([rhs, upper]), cones, settings)
+    solution = solver.solve()
+    status = str(solution.status)
+    if "Solved" not in status or "Almost" in status:
+        raise SolverError(f"global design QP: Clarabel stopped with status {status}")
+    return np.asarray(solution.x), status
+
+
+def _equalities(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,
+                tendon_force: float,
+                amplitude_sum: float | None) -> tuple[sp.csr_matrix, FloatArray]:
+    """Rows ``t − (Hβ − Lλ − δBp − Sk) = −δa``, ``Gβ = 0``, ``Σβ = s``, parameter equalities."""
+    pieces, rhs = [], []
+    n = layout.width
+    for block, beta, limit, rows in zip(blocks, layout.beta, layout.limit, layout.rows,
+                                        strict=True):
+        nv = block.hand_map.shape[0]
+        residual = sp.lil_matrix((nv, n))
+        residual[:, beta] = -_TORQUE_SCALE * block.hand_map
+        residual[:, limit] = _TORQUE_SCALE * block.limit_map
+        residual[:, layout.p] = tendon_force * _TORQUE_SCALE * block.route_matrix / _LENGTH_SCALE
+        residual[:, layout.k] = (_TORQUE_SCALE * block.spring_matrix / _STIFFNESS_SCALE)
+        residual[:, layout.t.start + rows.start:layout.t.start + rows.stop] = sp.eye(nv)
+        pieces.append(residual.tocsr())
+        rhs.append(-tendon_force * _TORQUE_SCALE * block.route_offset)
+        balance = sp.lil_matrix((7 if amplitude_sum is not None else 6, n))
+        balance[:6, beta] = block.grasp_map
+        if amplitude_sum is not None:
+            balance[6, beta] = 1.0
+        pieces.append(balance.tocsr())
+        rhs.append(np.zeros(6) if amplitude_sum is None else np.append(np.zeros(6),
+                                                                        amplitude_sum))
+    for matrix, vector, columns, scale in (
+            (bounds.p_equality, bounds.p_rhs, layout.p, _LENGTH_SCALE),
+            (bounds.k_equality, bounds.k_rhs, layout.k, _STIFFNESS_SCALE)):
+        if matrix is None or vector is None:
+            continue
+        rows = sp.lil_matrix((matrix.shape[0], n))
+        rows[:, columns] = matrix
+        pieces.append(rows.tocsr())
+        rhs.append(np.asarray(vector, dtype=float) * scale)
+    return sp.vstack(pieces).tocsr(), np.concatenate(rhs)
+
+
+def _inequalities(layout: _Layout, bounds: DesignBounds) -> tuple[sp.csr_matrix, FloatArray]:
+    """``s = h − A x ≥ 0``: −β ≤ 0, −λ ≤ 0, and the two-sided p and k bounds."""
+    n = layout.width
+    nonnegative = np.arange(0, layout.p.start)
+    rows = [sp.csr_matrix((-np.ones(nonnegative.size), (np.arange(nonnegative.size),
+                                                          nonnegative)),
+                          shape=(nonnegative.size, n))]
+    upper = [np.zeros(nonnegative.size)]
+    for columns, low, high, scale in ((layout.p, bounds.p_min, bounds.p_max, _LENGTH_SCALE),
+                                      (layout.k, bounds.k_min, bounds.k_max, _STIFFNESS_SCALE)):
+        index = np.arange(columns.start, columns.stop)
+        eye = sp.csr_matrix((np.ones(index.size), (np.arange(index.size), index)),
+                            shape=(index.size, n))
+        rows += [eye, -eye]
+        upper += [np.asarray(high, dtype=float) * scale, -np.asarray(low, dtype=float) * scale]
+    return sp.vstack(rows).tocsr(), np.concatenate(upper)
+
+
+def _residuals(layout: _Layout, blocks: Sequence[GraspBlocks], x: FloatArray,
+               tendon_force: float) -> list[FloatArray]:
+    """Per grasp, ``Hβ − Lλ − δ(Bp + a) − Sk`` [N·m], recomputed from the solution."""
+    p = x[layout.p] / _LENGTH_SCALE
+    k = x[layout.k] / _STIFFNESS_SCALE
+    out = []
+    for block, beta, limit in zip(blocks, layout.beta, layout.limit, strict=True):
+        tendon = tendon_force * (block.route_matrix @ p + block.route_offset)
+        out.append(block.hand_map @ x[beta] - block.limit_map @ x[limit] - tendon
+                   - block.spring_matrix @ k)
+    return out

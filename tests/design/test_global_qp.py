@@ -1,0 +1,125 @@
+"""The global design QP: recovery of a known design, bounds and equalities, symmetry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from underact.analysis.pools import PoolSettings, generate_pool
+from underact.design.global_qp import DesignBounds, GraspBlocks, solve_global_design
+from underact.design.gripper_design import MM, gripper_blocks, protocol_bounds
+from underact.exceptions import ProblemDefinitionError
+from underact.model.annotations import HandAnnotations
+from underact.model.builtin_hands import load_hand
+from underact.model.gripper import route_matrix
+from underact.model.household import builtin_object
+from underact.model.transpose import transpose_grasp
+
+TRUE_P = np.array([4.0, -2.0, 1.5, 3.0, 0.5, -1.0, 6.0, 20.0]) * MM  # l_0…l_5, r, d
+
+
+def _ray_grasp(rng: np.random.Generator, index: int) -> GraspBlocks:
+    """Two amplitudes forced equal by G (β_1 = β_2) whose joint torques sum to 2·τ*.
+
+    With Σβ = 1 the contact torque is exactly τ* = B(θ) p*, so the residual vanishes at p* and
+    only there once enough postures pin the six offsets and r down.
+    """
+    theta = rng.uniform(0.1, 1.4, size=6)
+    matrix, offset = route_matrix(theta)
+    target = matrix @ TRUE_P + offset
+    first = rng.normal(scale=0.01, size=6)
+    grasp_map = np.zeros((6, 2))
+    grasp_map[0] = [1.0, -1.0]
+    return GraspBlocks(id=f"g{index}", hand_map=np.column_stack((first, 2 * target - first)),
+                       grasp_map=grasp_map, limit_map=np.zeros((6, 0)), route_matrix=matrix,
+                       route_offset=offset, spring_matrix=-np.diag(theta))
+
+
+def _free_bounds() -> DesignBounds:
+    low = np.array([-5 * MM] * 6 + [3 * MM, 20 * MM])
+    high = np.array([5 * MM] * 6 + [10 * MM, 20 * MM])  # d does not enter: fixed
+    return DesignBounds(p_min=low, p_max=high, k_min=np.zeros(6), k_max=np.zeros(6))
+
+
+def test_the_global_qp_recovers_the_design_the_pool_was_built_for() -> None:
+    rng = np.random.default_rng(5)
+    blocks = [_ray_grasp(rng, i) for i in range(6)]
+    result = solve_global_design(blocks, _free_bounds())
+    np.testing.assert_allclose(result.p, TRUE_P, atol=1e-6 * MM)
+    assert result.objective < 1e-12
+    np.testing.assert_allclose(result.unbalanced_torque, 0.0, atol=1e-8)
+
+
+def test_a_design_outside_the_bounds_is_clipped_and_leaves_a_residual() -> None:
+    rng = np.random.default_rng(6)
+    blocks = [_ray_grasp(rng, i) for i in range(6)]
+    bounds = _free_bounds()
+    tight = DesignBounds(p_min=bounds.p_min, p_max=np.where(np.arange(8) == 0, 2 * MM,
+                                                           bounds.p_max),
+                         k_min=bounds.k_min, k_max=bounds.k_max)
+    result = solve_global_design(blocks, tight)
+    assert result.p[0] == pytest.approx(2 * MM, abs=1e-6 * MM)  # l_0* = 4 mm is cut at 2 mm
+    assert result.objective > 1e-9
+
+
+@pytest.fixture(scope="module")
+def symmetric_pool() -> tuple[list[GraspBlocks], list[GraspBlocks]]:
+    hand = load_hand("paper-gripper")
+    pool = generate_pool(hand, [builtin_object("can"), builtin_object("box")],
+                         settings=PoolSettings(spacing=0.04, epsilon_linf=False))
+    symmetry = HandAnnotations.of(hand).symmetry
+    assert symmetry is not None and len(pool.grasps) >= 8
+    grasps = list(pool.grasps)
+    images = [transpose_grasp(g, hand, symmetry) for g in grasps]
+    return gripper_blocks(hand, grasps), gripper_blocks(hand, grasps + images)
+
+
+@pytest.mark.parametrize(("stage", "optimisation"), [(1, 1), (1, 2), (2, 1), (2, 2)])
+def test_bounds_and_equalities_hold_in_every_solution(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]], stage: int,
+        optimisation: int) -> None:
+    blocks = symmetric_pool[0]
+    routes = np.full(6, 4 * MM)
+    bounds = protocol_bounds(stage=stage, optimisation=optimisation, routes=routes)
+    result = solve_global_design(blocks, bounds)
+    slack = 1e-7 * MM
+    assert np.all(result.p >= bounds.p_min - slack) and np.all(result.p <= bounds.p_max + slack)
+    assert np.all(result.k >= bounds.k_min - 1e-10) and np.all(result.k <= bounds.k_max + 1e-10)
+    assert bounds.p_equality is not None and bounds.p_rhs is not None
+    np.testing.assert_allclose(bounds.p_equality @ result.p, bounds.p_rhs, atol=1e-7 * MM)
+    if optimisation == 2:
+        assert result.p[6] + result.p[7] == pytest.approx(25 * MM, abs=1e-7 * MM)
+    if stage == 2:
+        np.testing.assert_allclose(result.p[:6], routes, atol=1e-9)
+        np.testing.assert_allclose(result.k[:3], result.k[3:], atol=1e-9)
+
+
+def test_a_pool_closed_under_transposes_needs_no_symmetry_constraint(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]]) -> None:
+    """Mirroring any optimum is optimal; their mean is symmetric and, by convexity, optimal."""
+    blocks = symmetric_pool[1]
+    free = solve_global_design(blocks, protocol_bounds(stage=1, optimisation=2,
+                                                       symmetric=False))
+    tied = solve_global_design(blocks, protocol_bounds(stage=1, optimisation=2,
+                                                       symmetric=True))
+    assert tied.objective == pytest.approx(free.objective, rel=1e-5)
+    mirrored = np.concatenate((free.p[3:6], free.p[:3], free.p[6:]))
+    np.testing.assert_allclose(free.p, mirrored, atol=1e-3 * MM)  # here the optimum is unique
+
+
+def test_bad_problems_are_rejected() -> None:
+    rng = np.random.default_rng(1)
+    block = _ray_grasp(rng, 0)
+    bounds = _free_bounds()
+    with pytest.raises(ProblemDefinitionError, match="at least one grasp"):
+        solve_global_design([], bounds)
+    crossed = DesignBounds(p_min=bounds.p_max, p_max=bounds.p_min, k_min=bounds.k_min,
+                           k_max=bounds.k_max)
+    with pytest.raises(ProblemDefinitionError, match="cross"):
+        solve_global_design([block], crossed)
+    wrong = DesignBounds(p_min=bounds.p_min[:7], p_max=bounds.p_max[:7], k_min=bounds.k_min,
+                         k_max=bounds.k_max)
+    with pytest.raises(ProblemDefinitionError, match="route_matrix"):
+        solve_global_design([block], wrong)
+    with pytest.raises(ProblemDefinitionError, match="amplitude_sum"):
+        solve_global_design([block], bounds, amplitude_sum=0.0)
