@@ -123,3 +123,17 @@ def test_bad_problems_are_rejected() -> None:
         solve_global_design([block], wrong)
     with pytest.raises(ProblemDefinitionError, match="amplitude_sum"):
         solve_global_design([block], bounds, amplitude_sum=0.0)
+
+
+def test_optimised_routes_stay_valid_at_every_pool_posture(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]]) -> None:
+    """r·cos(θ/2) − l·sin(θ/2) ≥ 0: the routing sites never cross (the route model holds)."""
+    blocks = symmetric_pool[0]
+    postures = np.array([-np.diag(b.spring_matrix) for b in blocks])  # S = −diag(θ)
+    unconstrained = solve_global_design(blocks, protocol_bounds(stage=1, optimisation=2))
+    result = solve_global_design(blocks, protocol_bounds(stage=1, optimisation=2,
+                                                         postures=postures))
+    half = 0.5 * postures
+    slack = result.p[6] * np.cos(half) - result.p[:6] * np.sin(half)
+    assert np.all(slack >= -1e-9 * MM)
+    assert result.objective >= unconstrained.objective * (1 - 1e-6)  # a constraint never helps

@@ -8,7 +8,7 @@ stiffnesses k — the QP is
 
     \min_{β, λ, p, k}\; \sum_j \| H_j β_j − L_j λ_j − δ (B_j p + a_j) − S_j k \|^2
     \quad\text{s.t.}\quad G_j β_j = 0,\; β_j, λ_j ≥ 0,\;
-    p_{min} ≤ p ≤ p_{max},\; k_{min} ≤ k ≤ k_{max},\; E p = e,\; F k = f
+    p_{min} ≤ p ≤ p_{max},\; k_{min} ≤ k ≤ k_{max},\; E p = e,\; F k = f,\; A p ≤ b
 
 with ``H_j = J_cᵀ D`` (joint torque per amplitude), ``G_j`` the grasp map (object equilibrium is
 exact, eq 13–14), ``δ(B_j p + a_j)`` the tendon torques (eq 9; δ the tendon force) and
@@ -88,6 +88,8 @@ class DesignBounds:
         (K,) float, [N·m/rad].
     p_equality, p_rhs
         (E, P) float and (E,) float [m]: ``E p = e`` (e.g. r + d = 25 mm, or a symmetric design).
+    p_inequality, p_upper
+        (I, P) float and (I,) float [m]: ``A p ≤ b`` (e.g. tendon routes that stay valid).
     k_equality, k_rhs
         (F, K) float and (F,) float: ``F k = f``.
     """
@@ -100,6 +102,8 @@ class DesignBounds:
     p_rhs: FloatArray | None = None
     k_equality: FloatArray | None = None
     k_rhs: FloatArray | None = None
+    p_inequality: FloatArray | None = None
+    p_upper: FloatArray | None = None
 
     def check(self) -> None:
         """Raise ProblemDefinitionError for inconsistent shapes or crossed bounds."""
@@ -112,7 +116,9 @@ class DesignBounds:
             if crossed.size:
                 raise ProblemDefinitionError(f"{what} bounds cross at indices {crossed.tolist()}")
         for matrix, rhs, size, what in ((self.p_equality, self.p_rhs, len(self.p_min), "p"),
-                                        (self.k_equality, self.k_rhs, len(self.k_min), "k")):
+                                        (self.k_equality, self.k_rhs, len(self.k_min), "k"),
+                                        (self.p_inequality, self.p_upper, len(self.p_min),
+                                         "p inequality")):
             if (matrix is None) != (rhs is None):
                 raise ProblemDefinitionError(f"{what} equality needs both matrix and rhs")
             if matrix is not None and rhs is not None and (
@@ -308,6 +314,11 @@ def _inequalities(layout: _Layout, bounds: DesignBounds) -> tuple[sp.csr_matrix,
                             shape=(index.size, n))
         rows += [eye, -eye]
         upper += [np.asarray(high, dtype=float) * scale, -np.asarray(low, dtype=float) * scale]
+    if bounds.p_inequality is not None and bounds.p_upper is not None:
+        general = sp.lil_matrix((bounds.p_inequality.shape[0], n))
+        general[:, layout.p] = bounds.p_inequality
+        rows.append(general.tocsr())
+        upper.append(np.asarray(bounds.p_upper, dtype=float) * _LENGTH_SCALE)
     return sp.vstack(rows).tocsr(), np.concatenate(upper)
 
 

@@ -20,7 +20,7 @@ from underact.model.gripper import GripperDesign, route_matrix
 from underact.model.hand import Hand
 from underact.tolerances import DEFAULT_TOLERANCES
 
-__all__ = ["gripper_blocks", "protocol_bounds"]
+__all__ = ["gripper_blocks", "protocol_bounds", "route_validity_rows"]
 
 MM = 1e-3
 N_MM_PER_RAD = 1e-3
@@ -64,8 +64,24 @@ def _limit_map(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     return np.column_stack(columns) if columns else np.zeros((nv, 0))
 
 
+def route_validity_rows(joint_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A p ≤ 0`` keeping every route valid at every posture (θ rows of (N, 6) postures).
+
+    The tendon across joint i has length ``2 (r cos(θ/2) − l_i sin(θ/2))``, which must stay
+    ≥ 0 (the sites must not cross, :func:`~underact.model.gripper.route_validity_limit`):
+    linear in (l_i, r). One row per grasp and joint with θ > 0.
+    """
+    theta = np.asarray(joint_values, dtype=float)
+    grasp, joint = np.nonzero(theta > 0)
+    rows = np.zeros((grasp.size, 8))
+    rows[np.arange(grasp.size), joint] = np.sin(0.5 * theta[grasp, joint])
+    rows[:, 6] = -np.cos(0.5 * theta[grasp, joint])
+    return rows, np.zeros(grasp.size)
+
+
 def protocol_bounds(*, stage: int, optimisation: int, routes: Sequence[float] | None = None,
-                    symmetric: bool = True, design: GripperDesign | None = None) -> DesignBounds:
+                    symmetric: bool = True, design: GripperDesign | None = None,
+                    postures: np.ndarray | None = None) -> DesignBounds:
     """Bounds of the paper's protocol (§4.3).
 
     Parameters
@@ -80,6 +96,9 @@ def protocol_bounds(*, stage: int, optimisation: int, routes: Sequence[float] | 
         Both fingers share parameters (l_{3+i} = l_i, k_{3+i} = k_i).
     design
         Supplies r and d for stage 2 (default: the ad-hoc 5 mm / 20 mm).
+    postures
+        (N, 6) [rad], the pool's joint values: keep every route valid at each of them
+        (:func:`route_validity_rows`); None adds no such rows.
     """
     if stage not in (1, 2) or optimisation not in (1, 2):
         raise ValueError("stage and optimisation are 1 or 2")
@@ -108,7 +127,9 @@ def protocol_bounds(*, stage: int, optimisation: int, routes: Sequence[float] | 
             rhs.append(0.0)
     k_equality = (np.array([np.eye(6)[i] - np.eye(6)[3 + i] for i in range(3)])
                   if symmetric and stage == 2 else None)
+    validity = route_validity_rows(postures) if postures is not None else (None, None)
     return DesignBounds(p_min=p_min, p_max=p_max, k_min=k_min, k_max=k_max,
                         p_equality=np.array(equality_rows) if equality_rows else None,
                         p_rhs=np.array(rhs) if rhs else None, k_equality=k_equality,
-                        k_rhs=np.zeros(3) if k_equality is not None else None)
+                        k_rhs=np.zeros(3) if k_equality is not None else None,
+                        p_inequality=validity[0], p_upper=validity[1])

@@ -177,7 +177,7 @@ def _warn_invalid_routes(design: GripperDesign) -> None:
     high = design.joint_range[1]
     for index, offset in enumerate(design.route_offsets):
         limit = route_validity_limit(float(offset), design.joint_radius)
-        if high > limit + 1e-12:
+        if high > limit + 1e-6:  # [rad]; optimised offsets sit on their bounds to ~1e-9
             warnings.warn(f"gripper joint {index}: route offset {offset * 1e3:.3g} mm with "
                           f"joint radius {design.joint_radius * 1e3:.3g} mm is valid up to "
                           f"{math.degrees(limit):.1f}°, but the joint range reaches "

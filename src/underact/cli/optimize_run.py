@@ -1,0 +1,145 @@
+"""Body of ``underact optimize gripper`` (imported lazily)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from underact.atomic import write_json_atomic, write_text_atomic
+from underact.cli.common import console, make_folder
+from underact.design.global_qp import GlobalDesignResult
+from underact.exceptions import InputError
+from underact.model.grasp import Grasp
+
+_COLUMNS = ("l0", "l1", "l2", "k0", "k1", "k2", "r", "d")
+
+
+def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -> int:
+    """Pool → study → files in OUT (module docstring of the command)."""
+    from underact.design.gripper_design import gripper_blocks
+    from underact.design.gripper_study import run_gripper_study
+    from underact.model.builtin_hands import load_hand
+
+    make_folder(out)
+    err = Console(stderr=True)
+    hand = load_hand("paper-gripper")
+    grasps = _pool_grasps(pool, out, spacing, workers, err)
+    log_lines: list[str] = []
+
+    def log(label: str, result: GlobalDesignResult) -> None:
+        log_lines.append(json.dumps({"solve": label, "status": result.status,
+                                     "objective_N2m2": result.objective,
+                                     "seconds": round(result.solve_time_s, 3),
+                                     "grasps": len(result.grasp_ids)}))
+        err.print(f"{label}: {result.status} in {result.solve_time_s:.1f} s", highlight=False)
+
+    postures = np.array([hand.joint_vector(g.joint_values) for g in grasps])
+    study = run_gripper_study(gripper_blocks(hand, grasps), postures, log=log)
+    _write_outputs(out, study)
+    write_text_atomic(out / "solver.log", "\n".join(log_lines) + "\n")
+    _print_table(study)
+    err.print(f"wrote {out}/table1.md, table1.csv, unbalanced.csv, fig6.png, gripper_*.xml, "
+              "solver.log", highlight=False)
+    return 0
+
+
+def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
+                 err: Console) -> list[Grasp]:
+    from underact.analysis.pools import PoolSettings, generate_pool
+    from underact.model.annotations import HandAnnotations
+    from underact.model.builtin_hands import load_hand
+    from underact.model.grasp_file import load_grasps, save_grasps
+    from underact.model.household import POOL_OBJECTS, builtin_object
+    from underact.model.pool import GraspRecord
+    from underact.model.transpose import transpose_grasp
+
+    if pool is not None:
+        grasps = list(load_grasps(pool).grasps)
+        if not grasps:
+            raise InputError(f"{pool}: the pool has no grasps")
+        return grasps
+    hand = load_hand("paper-gripper")
+    start = time.perf_counter()
+    settings = PoolSettings(spacing=spacing, epsilon_linf=False)
+    objects = [builtin_object(name) for name in POOL_OBJECTS]
+    with err.status(f"generating the default pool ({len(objects)} objects)"):
+        if workers > 1:
+            with ProcessPoolExecutor(max_workers=workers) as executor:
+                result = generate_pool(hand, objects, settings=settings, executor=executor)
+        else:
+            result = generate_pool(hand, objects, settings=settings)
+    symmetry = HandAnnotations.of(hand).symmetry
+    assert symmetry is not None  # the built-in gripper declares it
+    images = [transpose_grasp(g, hand, symmetry) for g in result.grasps]
+    records = dict(result.records)
+    records |= {t.id: GraspRecord(quality=result.records[g.id].quality, transpose_of=g.id)
+                for g, t in zip(result.grasps, images, strict=True)}
+    grasps = [*result.grasps, *images]
+    save_grasps(out / "pool.json", grasps, objects=result.objects, records=records,
+                provenance={"command": "underact optimize gripper",
+                            "parameters": settings.to_dict(), "seed": None})
+    err.print(f"pool: {len(result.grasps)} force-closure grasps + {len(images)} transposes "
+              f"in {time.perf_counter() - start:.1f} s", highlight=False)
+    return grasps
+
+
+def _write_outputs(out: Path, study: object) -> None:
+    from underact.model.gripper import gripper_xml
+    from underact.report.figures import plot_unbalanced_torques
+
+    rows = study.rows  # type: ignore[attr-defined]
+    table = io.StringIO()
+    writer = csv.writer(table, lineterminator="\n")
+    writer.writerow(["design", *_COLUMNS])
+    for row in rows:
+        entry = row.table_entry()
+        writer.writerow([row.name, *(f"{entry[c]:.4f}" for c in _COLUMNS)])
+    write_text_atomic(out / "table1.csv", table.getvalue())
+    write_text_atomic(out / "table1.md", _markdown(rows))
+    torques = io.StringIO()
+    writer = csv.writer(torques, lineterminator="\n")
+    writer.writerow(["grasp", *(f"{row.name} [N·mm]" for row in rows)])
+    for index, grasp_id in enumerate(study.grasp_ids):  # type: ignore[attr-defined]
+        writer.writerow([grasp_id, *(f"{row.limit_torque[index] * 1e3:.6g}" for row in rows)])
+    write_text_atomic(out / "unbalanced.csv", torques.getvalue())
+    plot_unbalanced_torques({row.name: row.limit_torque * 1e3 for row in rows},
+                            out / "fig6.png")
+    for row in rows:
+        name = row.name.replace(" ", "").replace("optimisation", "opt")
+        write_text_atomic(out / f"gripper_{name}.xml", gripper_xml(row.design))
+    summary = {row.name: {**row.table_entry(),
+                          "median_unbalanced_N_mm": float(1e3 * _median(row.limit_torque))}
+               for row in rows}
+    write_json_atomic(out / "summary.json", summary)
+
+
+def _median(values: object) -> float:
+    return float(np.median(np.asarray(values)))
+
+
+def _markdown(rows: object) -> str:
+    lines = ["| design | l0 [mm] | l1 [mm] | l2 [mm] | k0 [N·mm/rad] | k1 | k2 | r [mm] | "
+             "d [mm] | median unbalanced [N·mm] |", "|---" * 10 + "|"]
+    for row in rows:  # type: ignore[attr-defined]
+        entry = row.table_entry()
+        values = " | ".join(f"{entry[c]:.2f}" for c in _COLUMNS)
+        lines.append(f"| {row.name} | {values} | {1e3 * _median(row.limit_torque):.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+def _print_table(study: object) -> None:
+    table = Table("design", *_COLUMNS, "median unbalanced [N·mm]",
+                  title="Table 1 (one finger; mm and N·mm/rad)")
+    for row in study.rows:  # type: ignore[attr-defined]
+        entry = row.table_entry()
+        table.add_row(row.name, *(f"{entry[c]:.2f}" for c in _COLUMNS),
+                      f"{1e3 * _median(row.limit_torque):.3g}")
+    console().print(table)

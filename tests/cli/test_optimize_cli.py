@@ -1,0 +1,97 @@
+"""``underact optimize gripper``: the files it writes, on a small pool (and the default, slow)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import struct
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from underact.cli.main import app
+from underact.model.hand import Hand
+
+FILES = ("table1.md", "table1.csv", "unbalanced.csv", "fig6.png", "solver.log", "summary.json",
+         "gripper_ad-hoc.xml", "gripper_opt1.xml", "gripper_opt2.xml")
+
+
+@pytest.fixture(scope="module")
+def small_pool(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("pool") / "pool.json"
+    result = CliRunner().invoke(app, ["pool", "generate", "--hand", "paper-gripper",
+                                      "--objects", "can,box", "--spacing", "0.04", "--no-linf",
+                                      "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    header = path.read_bytes()[:24]
+    assert header[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", header[16:24])
+
+
+def _check_run(out: Path, grasps: int) -> None:
+    for name in FILES:
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader((out / "table1.csv").open()))
+    assert [r["design"] for r in rows] == ["ad-hoc", "optimisation 1", "optimisation 2"]
+    for row in rows:
+        values = {k: float(v) for k, v in row.items() if k != "design"}
+        assert all(-5.0 - 1e-6 <= values[f"l{i}"] <= 5.0 + 1e-6 for i in range(3))
+        assert all(1.0 - 1e-6 <= values[f"k{i}"] <= 2.0 + 1e-6 for i in range(3))
+    opt1, opt2 = ({k: float(v) for k, v in r.items() if k != "design"} for r in rows[1:])
+    assert (opt1["r"], opt1["d"]) == (5.0, 20.0)
+    assert opt2["r"] + opt2["d"] == pytest.approx(25.0, abs=1e-5)
+    assert 3.0 - 1e-6 <= opt2["r"] <= 10.0 + 1e-6
+    unbalanced = list(csv.reader((out / "unbalanced.csv").open()))
+    assert len(unbalanced) == grasps + 1
+    assert _png_size(out / "fig6.png") == (960, 540)
+    log = [json.loads(line) for line in (out / "solver.log").read_text().splitlines()]
+    assert len(log) == 5 and all(entry["status"] == "Solved" for entry in log)
+    hand = Hand.from_file(out / "gripper_opt2.xml")  # MuJoCo loads the exported optimum
+    model = hand.mj_model
+    pitch = opt2["d"] + 2 * opt2["r"]
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    first, second = (data.xanchor[model.joint(f"left_j{j}").id] for j in (1, 2))
+    assert np.linalg.norm(second - first) == pytest.approx(pitch * 1e-3, abs=1e-9)
+    np.testing.assert_allclose(model.jnt_stiffness[:3], [opt2[f"k{i}"] * 1e-3 for i in range(3)],
+                               rtol=1e-4)
+
+
+def test_optimize_on_a_given_pool(small_pool: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    result = CliRunner().invoke(app, ["optimize", "gripper", "--pool", str(small_pool),
+                                      "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "Table 1" in result.stdout
+    from underact.model.grasp_file import load_grasps
+
+    _check_run(out, len(load_grasps(small_pool)))
+
+
+def test_optimize_with_an_empty_pool_is_a_clear_error(tmp_path: Path) -> None:
+    pool = tmp_path / "empty.json"
+    pool.write_text(json.dumps({"format": "underact.grasps", "version": 1, "grasps": []}))
+    result = CliRunner().invoke(app, ["optimize", "gripper", "--pool", str(pool),
+                                      "--out", str(tmp_path / "run")])
+    assert result.exit_code == 1
+    assert "no grasps" in result.stderr
+
+
+@pytest.mark.slow
+def test_the_default_study_from_a_clean_checkout(tmp_path: Path) -> None:
+    out = tmp_path / "gripper"
+    result = CliRunner().invoke(app, ["optimize", "gripper", "--out", str(out), "--workers",
+                                      "2"])
+    assert result.exit_code == 0, result.output
+    pool = json.loads((out / "pool.json").read_text())
+    originals = [g for g in pool["grasps"] if "transpose_of" not in g]
+    assert len(originals) >= 70 and len(pool["grasps"]) >= 140
+    assert len({g["object"]["name"] for g in originals}) >= 14
+    _check_run(out, len(pool["grasps"]))
