@@ -24,8 +24,8 @@ tendon torques are easy to "balance" with small contact forces; fixing both scal
 objective a mismatch between unit tendon and unit contact forces. ``amplitude_sum=None`` drops
 the second normalisation.
 
-Solved by Clarabel on the lifted form (t = residual, minimise ½‖t‖²), sparse; rows are scaled
-to N·mm and parameters to mm / N·mm/rad internally for conditioning.
+Solved on the lifted form (t = residual, minimise ½‖t‖²) by PIQP's sparse solver (default) or
+Clarabel; rows are scaled to N·mm and parameters to mm / N·mm/rad internally for conditioning.
 """
 
 from __future__ import annotations
@@ -159,8 +159,8 @@ class GlobalDesignResult:
 
 
 def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
-                        tendon_force: float = 1.0,
-                        amplitude_sum: float | None = 1.0) -> GlobalDesignResult:
+                        tendon_force: float = 1.0, amplitude_sum: float | None = 1.0,
+                        backend: str = "piqp") -> GlobalDesignResult:
     """Solve the global QP (module docstring).
 
     Parameters
@@ -169,13 +169,15 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
         δ [N] > 0.
     amplitude_sum
         [N] > 0: Σ β_j of every grasp, or None for free amplitudes (module docstring).
+    backend
+        ``"piqp"`` (sparse interior point, the default: fastest here) or ``"clarabel"``.
 
     Raises
     ------
     ProblemDefinitionError
         No grasps, inconsistent shapes or bounds.
     SolverError
-        Clarabel did not reach an optimum. With free amplitudes the problem is always feasible
+        The solver did not reach an optimum. With free amplitudes the problem is always feasible
         (β = 0); with ``amplitude_sum`` it is feasible when every grasp has force closure (the
         pool's filter), as in the paper.
     """
@@ -186,7 +188,7 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
     start = time.perf_counter()
     if amplitude_sum is not None and not amplitude_sum > 0:
         raise ProblemDefinitionError(f"amplitude_sum must be > 0 N or None, got {amplitude_sum}")
-    x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum)
+    x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum, backend)
     residual = _residuals(layout, blocks, x, tendon_force)
     p = x[layout.p] / _LENGTH_SCALE
     k = x[layout.k] / _STIFFNESS_SCALE
@@ -241,85 +243,148 @@ def _check_block(block: GraspBlocks, n_p: int, n_k: int) -> None:
 
 
 def _solve(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,
-           tendon_force: float, amplitude_sum: float | None) -> tuple[FloatArray, str]:
+           tendon_force: float, amplitude_sum: float | None,
+           backend: str) -> tuple[FloatArray, str]:
+    equality, rhs = _equalities(layout, blocks, bounds, tendon_force, amplitude_sum)
+    lower, upper = _box(layout, bounds)
+    general, general_upper = _general_inequalities(layout, bounds)
+    if backend == "piqp":
+        return _solve_piqp(layout, equality, rhs, lower, upper, general, general_upper)
+    if backend == "clarabel":
+        return _solve_clarabel(layout, equality, rhs, lower, upper, general, general_upper)
+    raise ProblemDefinitionError(f"unknown global-QP backend {backend!r}; use 'piqp' or "
+                                 "'clarabel'")
+
+
+def _hessian(layout: _Layout) -> sp.csc_matrix:
+    t = np.arange(layout.t.start, layout.t.stop)
+    return sp.csc_matrix((np.ones(t.size), (t, t)), shape=(layout.width, layout.width))
+
+
+def _solve_piqp(layout: _Layout, equality: sp.csc_matrix, rhs: FloatArray, lower: FloatArray,
+                upper: FloatArray, general: sp.csc_matrix | None,
+                general_upper: FloatArray | None) -> tuple[FloatArray, str]:
+    import piqp
+
+    solver = piqp.SparseSolver()
+    solver.settings.verbose = False
+    solver.settings.eps_abs = 1e-9
+    solver.settings.eps_rel = 1e-10
+    solver.settings.max_iter = 500
+    solver.setup(_hessian(layout), np.zeros(layout.width), equality, rhs, general, None,
+                 general_upper, lower, upper)
+    raw = solver.solve()
+    if raw != piqp.PIQP_SOLVED:
+        raise SolverError(f"global design QP: PIQP stopped with status {raw}")
+    return np.asarray(solver.result.x, dtype=float), "solved (piqp)"
+
+
+def _solve_clarabel(layout: _Layout, equality: sp.csc_matrix, rhs: FloatArray,
+                    lower: FloatArray, upper: FloatArray, general: sp.csc_matrix | None,
+                    general_upper: FloatArray | None) -> tuple[FloatArray, str]:
     import clarabel
 
-    equality, rhs = _equalities(layout, blocks, bounds, tendon_force, amplitude_sum)
-    inequality, upper = _inequalities(layout, bounds)
     n = layout.width
-    hessian = sp.csc_matrix((np.ones(layout.t.stop - layout.t.start),
-                             (np.arange(layout.t.start, layout.t.stop),) * 2), shape=(n, n))
+    finite_low, finite_high = np.flatnonzero(np.isfinite(lower)), np.flatnonzero(
+        np.isfinite(upper))
+    rows = [sp.csc_matrix((-np.ones(finite_low.size), (np.arange(finite_low.size),
+                                                       finite_low)), shape=(finite_low.size, n)),
+            sp.csc_matrix((np.ones(finite_high.size), (np.arange(finite_high.size),
+                                                       finite_high)),
+                          shape=(finite_high.size, n))]
+    limits = [-lower[finite_low], upper[finite_high]]
+    if general is not None and general_upper is not None:
+        rows.append(general)
+        limits.append(general_upper)
+    inequality = sp.vstack(rows)
     constraints = sp.vstack([equality, inequality]).tocsc()
     cones = [clarabel.ZeroConeT(equality.shape[0]),
              clarabel.NonnegativeConeT(inequality.shape[0])]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    solver = clarabel.DefaultSolver(hessian, np.zeros(n), constraints,
-                                    np.concatenate([rhs, upper]), cones, settings)
+    solver = clarabel.DefaultSolver(_hessian(layout), np.zeros(n), constraints,
+                                    np.concatenate([rhs, *limits]), cones, settings)
     solution = solver.solve()
     status = str(solution.status)
     if "Solved" not in status or "Almost" in status:
         raise SolverError(f"global design QP: Clarabel stopped with status {status}")
-    return np.asarray(solution.x), status
+    return np.asarray(solution.x), f"{status.lower()} (clarabel)"
 
 
 def _equalities(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,
                 tendon_force: float,
-                amplitude_sum: float | None) -> tuple[sp.csr_matrix, FloatArray]:
-    """Rows ``t − (Hβ − Lλ − δBp − Sk) = −δa``, ``Gβ = 0``, ``Σβ = s``, parameter equalities."""
-    pieces, rhs = [], []
-    n = layout.width
-    for block, beta, limit, rows in zip(blocks, layout.beta, layout.limit, layout.rows,
-                                        strict=True):
+                amplitude_sum: float | None) -> tuple[sp.csc_matrix, FloatArray]:
+    """Rows ``t − (Hβ − Lλ − δBp − Sk) = −δa``, ``Gβ = 0``, ``Σβ = s``, parameter equalities.
+
+    Assembled as COO triplets, grasp by grasp.
+    """
+    rows, cols, vals, rhs = [], [], [], []
+    row = 0
+    for block, beta, limit, own in zip(blocks, layout.beta, layout.limit, layout.rows,
+                                       strict=True):
         nv = block.hand_map.shape[0]
-        residual = sp.lil_matrix((nv, n))
-        residual[:, beta] = -_TORQUE_SCALE * block.hand_map
-        residual[:, limit] = _TORQUE_SCALE * block.limit_map
-        residual[:, layout.p] = tendon_force * _TORQUE_SCALE * block.route_matrix / _LENGTH_SCALE
-        residual[:, layout.k] = (_TORQUE_SCALE * block.spring_matrix / _STIFFNESS_SCALE)
-        residual[:, layout.t.start + rows.start:layout.t.start + rows.stop] = sp.eye(nv)
-        pieces.append(residual.tocsr())
+        pieces = ((-_TORQUE_SCALE * block.hand_map, beta.start),
+                  (_TORQUE_SCALE * block.limit_map, limit.start),
+                  (tendon_force * _TORQUE_SCALE / _LENGTH_SCALE * block.route_matrix,
+                   layout.p.start),
+                  (_TORQUE_SCALE / _STIFFNESS_SCALE * block.spring_matrix, layout.k.start),
+                  (np.eye(nv), layout.t.start + own.start))
+        for matrix, first in pieces:
+            r, c = np.nonzero(matrix)
+            rows.append(row + r)
+            cols.append(first + c)
+            vals.append(matrix[r, c])
         rhs.append(-tendon_force * _TORQUE_SCALE * block.route_offset)
-        balance = sp.lil_matrix((7 if amplitude_sum is not None else 6, n))
-        balance[:6, beta] = block.grasp_map
-        if amplitude_sum is not None:
-            balance[6, beta] = 1.0
-        pieces.append(balance.tocsr())
+        row += nv
+        balance = block.grasp_map if amplitude_sum is None else np.vstack(
+            (block.grasp_map, np.ones(block.grasp_map.shape[1])))
+        r, c = np.nonzero(balance)
+        rows.append(row + r)
+        cols.append(beta.start + c)
+        vals.append(balance[r, c])
         rhs.append(np.zeros(6) if amplitude_sum is None else np.append(np.zeros(6),
                                                                         amplitude_sum))
-    for matrix, vector, columns, scale in (
+        row += balance.shape[0]
+    for given, vector, columns, scale in (
             (bounds.p_equality, bounds.p_rhs, layout.p, _LENGTH_SCALE),
             (bounds.k_equality, bounds.k_rhs, layout.k, _STIFFNESS_SCALE)):
-        if matrix is None or vector is None:
+        if given is None or vector is None:
             continue
-        rows = sp.lil_matrix((matrix.shape[0], n))
-        rows[:, columns] = matrix
-        pieces.append(rows.tocsr())
+        matrix = np.asarray(given, dtype=float)
+        r, c = np.nonzero(matrix)
+        rows.append(row + r)
+        cols.append(columns.start + c)
+        vals.append(matrix[r, c])
         rhs.append(np.asarray(vector, dtype=float) * scale)
-    return sp.vstack(pieces).tocsr(), np.concatenate(rhs)
+        row += matrix.shape[0]
+    equality = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                     np.concatenate(cols))),
+                             shape=(row, layout.width))
+    return equality, np.concatenate(rhs)
 
 
-def _inequalities(layout: _Layout, bounds: DesignBounds) -> tuple[sp.csr_matrix, FloatArray]:
-    """``s = h − A x ≥ 0``: −β ≤ 0, −λ ≤ 0, and the two-sided p and k bounds."""
-    n = layout.width
-    nonnegative = np.arange(0, layout.p.start)
-    rows = [sp.csr_matrix((-np.ones(nonnegative.size), (np.arange(nonnegative.size),
-                                                          nonnegative)),
-                          shape=(nonnegative.size, n))]
-    upper = [np.zeros(nonnegative.size)]
-    for columns, low, high, scale in ((layout.p, bounds.p_min, bounds.p_max, _LENGTH_SCALE),
-                                      (layout.k, bounds.k_min, bounds.k_max, _STIFFNESS_SCALE)):
-        index = np.arange(columns.start, columns.stop)
-        eye = sp.csr_matrix((np.ones(index.size), (np.arange(index.size), index)),
-                            shape=(index.size, n))
-        rows += [eye, -eye]
-        upper += [np.asarray(high, dtype=float) * scale, -np.asarray(low, dtype=float) * scale]
-    if bounds.p_inequality is not None and bounds.p_upper is not None:
-        general = sp.lil_matrix((bounds.p_inequality.shape[0], n))
-        general[:, layout.p] = bounds.p_inequality
-        rows.append(general.tocsr())
-        upper.append(np.asarray(bounds.p_upper, dtype=float) * _LENGTH_SCALE)
-    return sp.vstack(rows).tocsr(), np.concatenate(upper)
+def _box(layout: _Layout, bounds: DesignBounds) -> tuple[FloatArray, FloatArray]:
+    """Variable bounds (scaled): β, λ ≥ 0; p and k within their bounds; t free."""
+    lower = np.full(layout.width, -np.inf)
+    upper = np.full(layout.width, np.inf)
+    lower[:layout.p.start] = 0.0
+    lower[layout.p], upper[layout.p] = (np.asarray(bounds.p_min) * _LENGTH_SCALE,
+                                        np.asarray(bounds.p_max) * _LENGTH_SCALE)
+    lower[layout.k], upper[layout.k] = (np.asarray(bounds.k_min) * _STIFFNESS_SCALE,
+                                        np.asarray(bounds.k_max) * _STIFFNESS_SCALE)
+    return lower, upper
+
+
+def _general_inequalities(layout: _Layout, bounds: DesignBounds
+                          ) -> tuple[sp.csc_matrix | None, FloatArray | None]:
+    """``A p ≤ b`` rows over the full variable vector (scaled), or (None, None)."""
+    if bounds.p_inequality is None or bounds.p_upper is None:
+        return None, None
+    matrix = np.asarray(bounds.p_inequality, dtype=float)
+    r, c = np.nonzero(matrix)
+    general = sp.csc_matrix((matrix[r, c], (r, layout.p.start + c)),
+                            shape=(matrix.shape[0], layout.width))
+    return general, np.asarray(bounds.p_upper, dtype=float) * _LENGTH_SCALE
 
 
 def _residuals(layout: _Layout, blocks: Sequence[GraspBlocks], x: FloatArray,
