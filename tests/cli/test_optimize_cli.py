@@ -95,3 +95,29 @@ def test_the_default_study_from_a_clean_checkout(tmp_path: Path) -> None:
     assert len(originals) >= 70 and len(pool["grasps"]) >= 140
     assert len({g["object"]["name"] for g in originals}) >= 14
     _check_run(out, len(pool["grasps"]))
+
+
+def test_optimize_any_hand_with_a_design_file(tmp_path: Path) -> None:
+    from underact.model.builtin_hands import two_finger_xml
+
+    hand = tmp_path / "two_finger.xml"
+    hand.write_text(two_finger_xml())
+    design = tmp_path / "design.toml"
+    design.write_text('[[parameter]]\nname = "arm1"\nkind = "moment_arm"\n'
+                      'entries = [["left_flexor", "left_j1"], ["right_flexor", "right_j1"]]\n'
+                      'min = 0.004\nmax = 0.012\n')
+    pool = tmp_path / "pool.json"
+    runner = CliRunner()
+    made = runner.invoke(app, ["pool", "generate", "--hand", str(hand), "--objects", "can",
+                               "--no-linf", "--out", str(pool)])
+    assert made.exit_code == 0, made.output
+    out = tmp_path / "run"
+    result = runner.invoke(app, ["optimize", str(hand), "--pool", str(pool), "--design",
+                                 str(design), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "design.json").read_text())
+    assert 0.004 - 1e-9 <= summary["parameters_SI"]["arm1"] <= 0.012 + 1e-9
+    optimised = Hand.from_file(out / "two_finger_optimised.xml")
+    assert optimised.joint_names == Hand.from_file(hand).joint_names
+    missing = runner.invoke(app, ["optimize", str(hand), "--out", str(out)])
+    assert missing.exit_code == 1 and "--design" in missing.stderr

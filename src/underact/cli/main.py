@@ -28,12 +28,12 @@ app = typer.Typer(
 
 
 def _register_subcommands() -> None:
-    from underact.cli.optimize_cmd import optimize_app
+    from underact.cli.optimize_cmd import EPILOG, optimize
     from underact.cli.pool_cmd import objects_app, pool_app
 
     app.add_typer(pool_app, name="pool")
     app.add_typer(objects_app, name="objects")
-    app.add_typer(optimize_app, name="optimize")
+    app.command("optimize", epilog=EPILOG)(optimize)
 
 
 _register_subcommands()

@@ -1,4 +1,4 @@
-"""``underact optimize``: the global design QP (the paper's gripper study)."""
+"""``underact optimize``: the global design QP (the paper's gripper study, or any hand)."""
 
 from __future__ import annotations
 
@@ -9,34 +9,42 @@ import typer
 
 from underact.cli.common import guard
 
-optimize_app = typer.Typer(help="Global design optimisation over a grasp pool (paper §4.3).",
-                           no_args_is_help=True)
-
-_GRIPPER_EPILOG = (
-    "Builds the default pool (15 built-in objects, fully actuated closing, force closure, plus "
-    "transposes) with the paper's gripper unless --pool is given, then runs the paper's "
-    "protocol: stage 1 routes with springs off, stage 2 springs (1-2 N·mm/rad) with routes "
-    "fixed; optimisation 1 with r = 5 mm, d = 20 mm; optimisation 2 with 3 <= r <= 10, "
+EPILOG = (
+    "TARGET 'gripper': builds the default pool (15 built-in objects, fully actuated closing, "
+    "force closure, plus transposes) with the paper's gripper unless --pool is given, then runs "
+    "the paper's protocol: stage 1 routes with springs off, stage 2 springs (1-2 N·mm/rad) with "
+    "routes fixed; optimisation 1 with r = 5 mm, d = 20 mm; optimisation 2 with 3 <= r <= 10, "
     "15 <= d <= 22, r + d = 25 mm; |l_i| <= 5 mm; both fingers share parameters. Writes "
     "table1.md/.csv, unbalanced.csv and fig6.png (per-grasp unbalanced joint torque, ad-hoc vs "
     "optimised), the optimised hands as MJCF, pool.json and solver.log to OUT. "
-    "Example: underact optimize gripper --out runs/gripper"
+    "TARGET HAND.xml: needs --pool and --design DESIGN.toml (fixed-tendon moment arms and joint "
+    "stiffnesses with bounds and equalities, see underact.design.design_file); writes "
+    "design.json, unbalanced.csv, fig6.png and the optimised MJCF. "
+    "Examples: underact optimize gripper --out runs/gripper;  underact optimize hand.xml "
+    "--pool pool.json --design design.toml --out runs/x"
 )
 
 
-@optimize_app.command("gripper", epilog=_GRIPPER_EPILOG)
-def gripper(
+def optimize(
+    target: Annotated[str, typer.Argument(metavar="TARGET",
+                                          help="'gripper' (the paper's study) or HAND.xml.")],
     out: Annotated[Path, typer.Option(help="Run folder (created).")] = Path("runs/gripper"),
-    pool: Annotated[Path | None, typer.Option(help="Use this pool (made with the paper "
-                                              "gripper) instead of generating one.")] = None,
+    pool: Annotated[Path | None, typer.Option(help="Pool to optimise over (for 'gripper': "
+                                              "made with the paper gripper; default: "
+                                              "generated).")] = None,
+    design: Annotated[Path | None, typer.Option(help="DESIGN.toml (HAND.xml targets).")] =
+    None,
     spacing: Annotated[float, typer.Option(min=1e-3, help="Approach grid spacing of the "
-                                           "generated pool [m].")] = 0.03,
+                                           "generated pool, in m.")] = 0.03,
     workers: Annotated[int, typer.Option(min=1, help="Processes for pool generation.")] = 1,
 ) -> None:
-    """The paper's gripper study: Table 1 and Fig 6, from a clean checkout."""
+    """Optimise linearly entering design parameters over a whole grasp pool (paper §4.3)."""
     def run() -> int:
-        from underact.cli.optimize_run import run_gripper
+        from underact.cli.optimize_run import run_gripper, run_hand
 
-        return run_gripper(out=out, pool=pool, spacing=spacing, workers=workers)
+        if target == "gripper":
+            return run_gripper(out=out, pool=pool, spacing=spacing, workers=workers)
+        return run_hand(hand_file=Path(target), pool=pool, design=design, out=out)
 
     guard(run)
+

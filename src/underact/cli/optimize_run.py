@@ -143,3 +143,49 @@ def _print_table(study: object) -> None:
         table.add_row(row.name, *(f"{entry[c]:.2f}" for c in _COLUMNS),
                       f"{1e3 * _median(row.limit_torque):.3g}")
     console().print(table)
+
+
+def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Path) -> int:
+    """Global QP of any fixed-tendon hand over a pool, with a design file."""
+    from underact.design.design_file import load_design
+    from underact.design.global_qp import solve_global_design
+    from underact.design.linear_design import design_blocks, design_bounds, export_design
+    from underact.model.grasp_file import load_grasps
+    from underact.model.hand import Hand
+    from underact.report.figures import plot_unbalanced_torques
+
+    if pool is None or design is None:
+        raise InputError(f"optimize {hand_file}: needs --pool POOL.json and --design "
+                         "DESIGN.toml ('gripper' is the only built-in target)")
+    hand = Hand.from_file(hand_file)
+    space = load_design(design)
+    grasps = list(load_grasps(pool).grasps)
+    if not grasps:
+        raise InputError(f"{pool}: the pool has no grasps")
+    make_folder(out)
+    blocks = design_blocks(hand, grasps, space)
+    result = solve_global_design(blocks, design_bounds(space), tendon_force=space.tendon_force)
+    arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
+    values = {p.name: float(v) for p, v in zip(arms, result.p, strict=True)}
+    values |= {p.name: float(v) for p, v in zip(springs, result.k, strict=True)}
+    write_json_atomic(out / "design.json", {
+        "parameters_SI": values, "objective_N2m2": result.objective, "status": result.status,
+        "solve_time_s": result.solve_time_s, "grasps": len(grasps),
+        "median_unbalanced_N_mm": 1e3 * _median(result.unbalanced_torque)})
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["grasp", "optimised [N·mm]"])
+    for grasp_id, value in zip(result.grasp_ids, result.unbalanced_torque, strict=True):
+        writer.writerow([grasp_id, f"{1e3 * value:.6g}"])
+    write_text_atomic(out / "unbalanced.csv", buffer.getvalue())
+    plot_unbalanced_torques({"optimised": 1e3 * result.unbalanced_torque}, out / "fig6.png")
+    write_text_atomic(out / f"{hand_file.stem}_optimised.xml",
+                      export_design(hand_file, space, result.p, result.k))
+    table = Table("parameter", "kind", "value (SI)", "bounds")
+    for parameter in space.parameters:
+        table.add_row(parameter.name, parameter.kind, f"{values[parameter.name]:.6g}",
+                      f"[{parameter.low:g}, {parameter.high:g}]")
+    console().print(table)
+    Console(stderr=True).print(f"{result.status} in {result.solve_time_s:.2f} s; wrote {out}",
+                               highlight=False)
+    return 0

@@ -37,7 +37,7 @@ def generate(
     objects: Annotated[str, typer.Option(metavar="A,B,…",
                                          help="Comma-separated built-in names or mesh files.")],
     out: Annotated[Path, typer.Option(help="Pool file to write (atomically).")],
-    spacing: Annotated[float, typer.Option(min=1e-4, help="Grid spacing on each face [m].")] =
+    spacing: Annotated[float, typer.Option(min=1e-4, help="Grid spacing on each face, in m.")] =
     0.03,
     rolls: Annotated[int, typer.Option(min=1, help="Roll angles per grid point.")] = 2,
     min_epsilon: Annotated[float, typer.Option(min=0.0, help="Keep grasps with epsilon L1 >= "
@@ -90,7 +90,7 @@ def transpose(
     out: Annotated[Path, typer.Option(help="Pool file with the grasps and their transposes.")],
     symmetry_map: Annotated[Path | None, typer.Option(
         "--map", metavar="SYMMETRY.json",
-        help='{"joints": {"left_j1": "right_j1", …}, "rotation": [w, x, y, z]}; default: the '
+        help="JSON: joints (a map of joint pairs) and rotation (quaternion w x y z); default: the "
              "symmetry the hand declares.")] = None,
     hand: Annotated[str | None, typer.Option(help="Hand (default: the pool's hand).")] = None,
 ) -> None:
@@ -105,7 +105,7 @@ def transpose(
 
 @objects_app.command("list")
 def list_objects() -> None:
-    """The built-in household objects with sizes [mm] and friction defaults."""
+    """The built-in household objects with sizes in mm and friction defaults."""
     def run() -> int:
         from underact.model.household import builtin_names, builtin_object
 

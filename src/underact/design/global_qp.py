@@ -6,14 +6,15 @@ stiffnesses k — the QP is
 
 .. math::
 
-    \min_{β, λ, p, k}\; \sum_j \| H_j β_j − L_j λ_j − δ (B_j p + a_j) − S_j k \|^2
+    \min_{β, λ, p, k}\; \sum_j \| H_j β_j − L_j λ_j − δ (B_j p + a_j) − S_j k − c_j \|^2
     \quad\text{s.t.}\quad G_j β_j = 0,\; β_j, λ_j ≥ 0,\;
     p_{min} ≤ p ≤ p_{max},\; k_{min} ≤ k ≤ k_{max},\; E p = e,\; F k = f,\; A p ≤ b
 
 with ``H_j = J_cᵀ D`` (joint torque per amplitude), ``G_j`` the grasp map (object equilibrium is
 exact, eq 13–14), ``δ(B_j p + a_j)`` the tendon torques (eq 9; δ the tendon force) and
-``S_j k`` the spring torques (``S_j = −diag(θ_j)`` for springs at rest at θ = 0). The residual of
-grasp j is its *unbalanced joint torque* (the paper's Fig 6).
+``S_j k`` the spring torques (``S_j = −diag(θ_j)`` for springs at rest at θ = 0); ``c_j`` are
+torques the design leaves fixed. The residual of grasp j is its *unbalanced joint torque* (the
+paper's Fig 6).
 
 Normalisation: the problem without springs is homogeneous in (β, δ), so both sides need a
 scale. We follow the original: the tendon force is fixed, δ = 1 N, **and** each grasp's
@@ -65,6 +66,9 @@ class GraspBlocks:
         (nv, P) float [m/m] and (nv,) float [m]: tendon torque per newton ``B p + a``.
     spring_matrix
         (nv, K) float, S [rad]: spring torque ``S k``.
+    fixed_torque
+        (nv,) float, [N·m]: torques the design does not change and the tendon force does not
+        scale (springs the design leaves alone); None: zero.
     """
 
     id: str
@@ -74,6 +78,7 @@ class GraspBlocks:
     route_matrix: FloatArray
     route_offset: FloatArray
     spring_matrix: FloatArray
+    fixed_torque: FloatArray | None = None
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -234,6 +239,8 @@ def _check_block(block: GraspBlocks, n_p: int, n_k: int) -> None:
     nv, g = block.hand_map.shape
     shapes = {"grasp_map": (6, g), "route_matrix": (nv, n_p), "route_offset": (nv,),
               "spring_matrix": (nv, n_k)}
+    if block.fixed_torque is not None:
+        shapes["fixed_torque"] = (nv,)
     for name, shape in shapes.items():
         if np.shape(getattr(block, name)) != shape:
             raise ProblemDefinitionError(f"grasp {block.id!r}: {name} has shape "
@@ -334,7 +341,8 @@ def _equalities(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBo
             rows.append(row + r)
             cols.append(first + c)
             vals.append(matrix[r, c])
-        rhs.append(-tendon_force * _TORQUE_SCALE * block.route_offset)
+        fixed = 0.0 if block.fixed_torque is None else block.fixed_torque
+        rhs.append(-_TORQUE_SCALE * (tendon_force * block.route_offset + fixed))
         row += nv
         balance = block.grasp_map if amplitude_sum is None else np.vstack(
             (block.grasp_map, np.ones(block.grasp_map.shape[1])))
@@ -395,6 +403,7 @@ def _residuals(layout: _Layout, blocks: Sequence[GraspBlocks], x: FloatArray,
     out = []
     for block, beta, limit in zip(blocks, layout.beta, layout.limit, strict=True):
         tendon = tendon_force * (block.route_matrix @ p + block.route_offset)
+        fixed = 0.0 if block.fixed_torque is None else block.fixed_torque
         out.append(block.hand_map @ x[beta] - block.limit_map @ x[limit] - tendon
-                   - block.spring_matrix @ k)
+                   - block.spring_matrix @ k - fixed)
     return out

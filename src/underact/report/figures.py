@@ -10,7 +10,7 @@ import numpy as np
 __all__ = ["plot_unbalanced_torques"]
 
 
-def plot_unbalanced_torques(series: Mapping[str, Sequence[float]], path: Path, *,
+def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], path: Path, *,
                             title: str = "Unbalanced joint torque per grasp (limit case)") -> None:
     """Fig-6-style plot: one line per design over the grasps, sorted by the first design.
 

@@ -1,0 +1,188 @@
+"""The global QP for any MJCF hand whose design file names moment arms and stiffnesses.
+
+Per grasp, with one actuator pulling tendon t with ratio ``R_t`` and tension δ·R_t:
+
+* a moment-arm parameter m shared by entries (t, j) adds ``R_t`` to ``B[j, m]``; the MJCF's
+  own coefficient on those entries is taken out of ``a`` (it is what the parameter replaces);
+* ``a_j`` is the rest of the tendon torque per unit actuator force, from MuJoCo's ``ten_J``
+  (``−(∂L/∂q)ᵀ R``), so spatial tendons and unnamed entries keep their MJCF values;
+* a stiffness parameter adds ``−(θ_j − θ_rest,j)`` to ``S[j, k]``; springs the file does not
+  name give a fixed torque ``−K_j (θ_j − θ_rest,j)``.
+
+Export rewrites the MJCF: each fixed tendon entry's ``coef`` becomes ``−moment_arm`` and each
+joint's ``stiffness`` the optimum (via ElementTree; the rest of the file is kept as written).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from underact.design.design_file import DesignParameter, DesignSpace
+from underact.design.global_qp import DesignBounds, GraspBlocks
+from underact.exceptions import InputError, ModelError, format_choices
+from underact.mechanics.assembly import build_contact_maps
+from underact.model.grasp import Grasp
+from underact.model.hand import Hand
+from underact.tolerances import DEFAULT_TOLERANCES
+from underact.typed import FloatArray
+
+__all__ = ["design_blocks", "design_bounds", "export_design"]
+
+
+def _fixed_tendon_coefficients(hand: Hand) -> dict[tuple[str, str], float]:
+    """(tendon, joint) → coefficient of every fixed tendon (others absent)."""
+    model = hand.mj_model
+    coefficients = {}
+    for t in range(model.ntendon):
+        start, count = int(model.tendon_adr[t]), int(model.tendon_num[t])
+        for w in range(start, start + count):
+            if int(model.wrap_type[w]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
+                break
+            joint = hand.joint_names[int(model.wrap_objid[w])]
+            coefficients[(hand.tendon_names[t], joint)] = float(model.wrap_prm[w])
+    return coefficients
+
+
+def _check_space(hand: Hand, space: DesignSpace) -> None:
+    if len(hand.actuator_names) != 1:
+        raise ModelError(f"{hand.source}: the global design QP needs exactly one actuator, "
+                         f"found {list(hand.actuator_names)}")
+    fixed = _fixed_tendon_coefficients(hand)
+    fixed_tendons = {t for t, _ in fixed}
+    for parameter in space.parameters:
+        for entry in parameter.entries:
+            joint = entry[-1]
+            if joint not in hand.joint_names:
+                raise InputError(f"{space.source}: parameter {parameter.name!r}: unknown joint "
+                                 f"{joint!r}; joints are {format_choices(hand.joint_names)}")
+            if parameter.kind == "moment_arm" and entry[0] not in fixed_tendons:
+                raise InputError(f"{space.source}: parameter {parameter.name!r}: {entry[0]!r} "
+                                 f"is not a fixed tendon of {hand.source} (fixed tendons: "
+                                 f"{format_choices(fixed_tendons)})")
+    for terms, _ in space.equalities:
+        kinds = {p.kind for p in space.parameters if p.name in terms}
+        if len(kinds) > 1:
+            raise InputError(f"{space.source}: an equality mixes moment arms and stiffnesses "
+                             f"({sorted(terms)}); keep each equality within one kind")
+
+
+def design_blocks(hand: Hand, grasps: Sequence[Grasp], space: DesignSpace, *,
+                  friction_edges: int = 8) -> list[GraspBlocks]:
+    """The :class:`GraspBlocks` of each grasp under the design space (module docstring)."""
+    _check_space(hand, space)
+    arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
+    ratio = hand.actuation.tendon_ratio[:, 0]
+    q = np.array([hand.joint_vector(g.joint_values, what=f"grasp {g.id!r}") for g in grasps])
+    kinematics = hand.compute_kinematics_batch(
+        q, base_poses=[g.base_pose for g in grasps],
+        contact_bodies=[g.contact_bodies for g in grasps],
+        contact_points=[g.contact_points for g in grasps],
+        limit_tolerance=DEFAULT_TOLERANCES.limit_contact)
+    counts = [len(g.contacts) for g in grasps]
+    maps = build_contact_maps(
+        normals=np.concatenate([g.contact_normals for g in grasps]),
+        points=np.concatenate([g.contact_points for g in grasps]),
+        mu=np.concatenate([g.contact_mu for g in grasps]),
+        torsional_mu=np.concatenate([g.contact_torsional_mu for g in grasps]),
+        jacobians=kinematics.contact_jacobians,
+        object_centers=np.repeat([g.object.center_of_mass for g in grasps], counts, axis=0),
+        rhos=np.repeat([g.object.rho for g in grasps], counts), num_edges=friction_edges)
+    starts = np.searchsorted(maps.contact_index, np.cumsum([0, *counts])).tolist()
+    route, replaced = _route_matrix(hand, arms, ratio)
+    joint_index = {name: j for j, name in enumerate(hand.joint_names)}
+    stiffness = np.array(hand.mj_model.jnt_stiffness, dtype=float)
+    rest = np.array(hand.mj_model.qpos_spring, dtype=float)
+    named = np.zeros(len(hand.joint_names), dtype=bool)
+    for parameter in springs:
+        named[[joint_index[e[0]] for e in parameter.entries]] = True
+    blocks = []
+    for j, grasp in enumerate(grasps):
+        columns = slice(starts[j], starts[j + 1])
+        offset = -kinematics.tendon_jacobian[j].T @ ratio - replaced
+        deflection = q[j] - rest
+        spring_matrix = np.zeros((len(hand.joint_names), len(springs)))
+        for k, parameter in enumerate(springs):
+            for (joint,) in parameter.entries:
+                spring_matrix[joint_index[joint], k] = -deflection[joint_index[joint]]
+        fixed = np.where(named, 0.0, -stiffness * deflection)
+        blocks.append(GraspBlocks(
+            id=grasp.id, hand_map=maps.hand_map[:, columns], grasp_map=maps.grasp_map[:, columns],
+            limit_map=_limit_map(kinematics.at_lower_limit[j], kinematics.at_upper_limit[j]),
+            route_matrix=route, route_offset=offset, spring_matrix=spring_matrix,
+            fixed_torque=fixed))
+    return blocks
+
+
+def _route_matrix(hand: Hand, arms: Sequence[DesignParameter],
+                  ratio: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """B (nv, P) and the MJCF torque the parameters replace, per unit actuator force."""
+    coefficients = _fixed_tendon_coefficients(hand)
+    tendon_index = {name: i for i, name in enumerate(hand.tendon_names)}
+    joint_index = {name: j for j, name in enumerate(hand.joint_names)}
+    matrix = np.zeros((len(hand.joint_names), len(arms)))
+    replaced = np.zeros(len(hand.joint_names))
+    for column, parameter in enumerate(arms):
+        for tendon, joint in parameter.entries:
+            r = ratio[tendon_index[tendon]]
+            matrix[joint_index[joint], column] += r
+            replaced[joint_index[joint]] += r * -coefficients.get((tendon, joint), 0.0)
+    return matrix, replaced
+
+
+def _limit_map(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    nv = lower.size
+    columns = [np.eye(nv)[:, j] for j in np.flatnonzero(lower)]
+    columns += [-np.eye(nv)[:, j] for j in np.flatnonzero(upper)]
+    return np.column_stack(columns) if columns else np.zeros((nv, 0))
+
+
+def design_bounds(space: DesignSpace) -> DesignBounds:
+    """Bounds and equalities of a design space, p = moment arms, k = stiffnesses."""
+    arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
+    rows: dict[str, list[tuple[np.ndarray, float]]] = {"moment_arm": [], "stiffness": []}
+    for terms, rhs in space.equalities:
+        kind = next(p.kind for p in space.parameters if p.name in terms)
+        group = arms if kind == "moment_arm" else springs
+        row = np.array([terms.get(p.name, 0.0) for p in group])
+        rows[kind].append((row, rhs))
+
+    def stack(kind: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if not rows[kind]:
+            return None, None
+        return np.array([r for r, _ in rows[kind]]), np.array([b for _, b in rows[kind]])
+
+    p_eq, p_rhs = stack("moment_arm")
+    k_eq, k_rhs = stack("stiffness")
+    return DesignBounds(p_min=np.array([p.low for p in arms]),
+                        p_max=np.array([p.high for p in arms]),
+                        k_min=np.array([p.low for p in springs]),
+                        k_max=np.array([p.high for p in springs]),
+                        p_equality=p_eq, p_rhs=p_rhs, k_equality=k_eq, k_rhs=k_rhs)
+
+
+def export_design(hand_file: Path, space: DesignSpace, p: FloatArray, k: FloatArray) -> str:
+    """The MJCF text of ``hand_file`` with the optimised coefficients and stiffnesses."""
+    tree = ET.parse(hand_file)
+    root = tree.getroot()
+    arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
+    for parameter, value in zip(arms, p, strict=True):
+        for tendon, joint in parameter.entries:
+            fixed = root.find(f".//tendon/fixed[@name='{tendon}']")
+            if fixed is None:
+                raise ModelError(f"{hand_file}: no <fixed name={tendon!r}> to update")
+            entry = fixed.find(f"joint[@joint='{joint}']")
+            if entry is None:
+                entry = ET.SubElement(fixed, "joint", {"joint": joint})
+            entry.set("coef", f"{-float(value):.12g}")
+    for parameter, value in zip(springs, k, strict=True):
+        for (joint,) in parameter.entries:
+            element = root.find(f".//joint[@name='{joint}']")
+            if element is None:
+                raise ModelError(f"{hand_file}: no <joint name={joint!r}> to update")
+            element.set("stiffness", f"{float(value):.12g}")
+    return ET.tostring(root, encoding="unicode") + "\n"
