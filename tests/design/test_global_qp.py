@@ -137,3 +137,38 @@ def test_optimised_routes_stay_valid_at_every_pool_posture(
     slack = result.p[6] * np.cos(half) - result.p[:6] * np.sin(half)
     assert np.all(slack >= -1e-9 * MM)
     assert result.objective >= unconstrained.objective * (1 - 1e-6)  # a constraint never helps
+
+
+def test_piqp_and_clarabel_agree(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]]) -> None:
+    blocks = symmetric_pool[1]
+    postures = np.array([-np.diag(b.spring_matrix) for b in blocks])
+    bounds = protocol_bounds(stage=1, optimisation=2, postures=postures)
+    fast = solve_global_design(blocks, bounds, backend="piqp")
+    reference = solve_global_design(blocks, bounds, backend="clarabel")
+    assert fast.objective == pytest.approx(reference.objective, rel=1e-6)
+    np.testing.assert_allclose(fast.p, reference.p, atol=1e-4 * MM)
+
+
+def test_a_fixed_design_decouples_into_independent_grasps(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]]) -> None:
+    """With every parameter fixed, the pool's QP is N separate grasp QPs."""
+    blocks = symmetric_pool[0][:6]
+    p = np.array([5.0] * 6 + [5.0, 20.0]) * MM
+    k = np.full(6, 1e-3)
+    fixed = DesignBounds(p_min=p, p_max=p, k_min=k, k_max=k)
+    together = solve_global_design(blocks, fixed)
+    alone = [solve_global_design([b], fixed).unbalanced_torque[0] for b in blocks]
+    np.testing.assert_allclose(together.unbalanced_torque, alone, rtol=1e-5, atol=1e-9)
+    np.testing.assert_array_equal(together.p, p)
+    np.testing.assert_array_equal(together.k, k)
+
+
+def test_an_equality_broken_by_fixed_parameters_is_an_error() -> None:
+    rng = np.random.default_rng(2)
+    bounds = _free_bounds()
+    broken = DesignBounds(p_min=bounds.p_min, p_max=bounds.p_max, k_min=bounds.k_min,
+                          k_max=bounds.k_max, p_equality=np.eye(8)[[7]],
+                          p_rhs=np.array([21 * MM]))  # d is fixed at 20 mm
+    with pytest.raises(ProblemDefinitionError, match="cannot hold"):
+        solve_global_design([_ray_grasp(rng, 0)], broken)

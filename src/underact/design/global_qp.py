@@ -31,6 +31,7 @@ Clarabel; rows are scaled to N·mm and parameters to mm / N·mm/rad internally f
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -165,7 +166,7 @@ class GlobalDesignResult:
 
 def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
                         tendon_force: float = 1.0, amplitude_sum: float | None = 1.0,
-                        backend: str = "piqp") -> GlobalDesignResult:
+                        backend: str = "auto") -> GlobalDesignResult:
     """Solve the global QP (module docstring).
 
     Parameters
@@ -175,7 +176,9 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
     amplitude_sum
         [N] > 0: Σ β_j of every grasp, or None for free amplitudes (module docstring).
     backend
-        ``"piqp"`` (sparse interior point, the default: fastest here) or ``"clarabel"``.
+        ``"auto"`` (PIQP's sparse interior point, the fastest here, and Clarabel if PIQP stops
+        short), ``"piqp"`` or ``"clarabel"``. Parameters with equal bounds are substituted as
+        constants before the solve (interior-point solvers dislike empty boxes).
 
     Raises
     ------
@@ -189,18 +192,99 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
     if not blocks:
         raise ProblemDefinitionError("the global design QP needs at least one grasp")
     bounds.check()
-    layout = _Layout.of(blocks, len(bounds.p_min), len(bounds.k_min))
-    start = time.perf_counter()
     if amplitude_sum is not None and not amplitude_sum > 0:
         raise ProblemDefinitionError(f"amplitude_sum must be > 0 N or None, got {amplitude_sum}")
-    x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum, backend)
+    reduced = _Reduction.of(bounds)
+    blocks = [reduced.block(b) for b in blocks]
+    bounds = reduced.bounds
+    layout = _Layout.of(blocks, len(bounds.p_min), len(bounds.k_min))
+    start = time.perf_counter()
+    x, status = _solve_with(backend, layout, blocks, bounds, tendon_force, amplitude_sum)
     residual = _residuals(layout, blocks, x, tendon_force)
-    p = x[layout.p] / _LENGTH_SCALE
-    k = x[layout.k] / _STIFFNESS_SCALE
+    p, k = reduced.full(x[layout.p] / _LENGTH_SCALE, x[layout.k] / _STIFFNESS_SCALE)
     return GlobalDesignResult(p=p, k=k, unbalanced_torque=np.array(
         [np.linalg.norm(r) for r in residual]), objective=float(sum(r @ r for r in residual)),
         status=status, solve_time_s=time.perf_counter() - start,
         grasp_ids=tuple(b.id for b in blocks))
+
+
+def _solve_with(backend: str, layout: _Layout, blocks: Sequence[GraspBlocks],
+                bounds: DesignBounds, tendon_force: float,
+                amplitude_sum: float | None) -> tuple[FloatArray, str]:
+    """``auto``: PIQP, and Clarabel if PIQP does not reach an optimum."""
+    if backend != "auto":
+        return _solve(layout, blocks, bounds, tendon_force, amplitude_sum, backend)
+    try:
+        return _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "piqp")
+    except SolverError as first:
+        x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "clarabel")
+        return x, f"{status}; piqp failed: {first}"
+
+
+@dataclass(frozen=True, slots=True)
+class _Reduction:
+    """Parameters with equal bounds are constants: folded into the blocks, not variables."""
+
+    free_p: np.ndarray  # (P,) bool
+    free_k: np.ndarray  # (K,) bool
+    fixed_p: FloatArray  # (P,) values where not free
+    fixed_k: FloatArray
+    bounds: DesignBounds  # over the free parameters only
+
+    @classmethod
+    def of(cls, bounds: DesignBounds) -> _Reduction:
+        p_min, p_max = np.asarray(bounds.p_min, float), np.asarray(bounds.p_max, float)
+        k_min, k_max = np.asarray(bounds.k_min, float), np.asarray(bounds.k_max, float)
+        free_p, free_k = p_min < p_max, k_min < k_max
+        fixed_p, fixed_k = np.where(free_p, 0.0, p_min), np.where(free_k, 0.0, k_min)
+        p_eq, p_rhs = _reduce_rows(bounds.p_equality, bounds.p_rhs, free_p, fixed_p, "equality")
+        k_eq, k_rhs = _reduce_rows(bounds.k_equality, bounds.k_rhs, free_k, fixed_k, "equality")
+        p_in, p_up = _reduce_rows(bounds.p_inequality, bounds.p_upper, free_p, fixed_p,
+                                  "inequality")
+        reduced = DesignBounds(p_min=p_min[free_p], p_max=p_max[free_p], k_min=k_min[free_k],
+                               k_max=k_max[free_k], p_equality=p_eq, p_rhs=p_rhs,
+                               k_equality=k_eq, k_rhs=k_rhs, p_inequality=p_in, p_upper=p_up)
+        return cls(free_p, free_k, fixed_p, fixed_k, reduced)
+
+    def block(self, block: GraspBlocks) -> GraspBlocks:
+        """The block with the fixed parameters' torques moved into its offsets."""
+        route = np.asarray(block.route_matrix, float)
+        spring = np.asarray(block.spring_matrix, float)
+        if route.shape[1:] != self.free_p.shape or spring.shape[1:] != self.free_k.shape:
+            return block  # shape errors are reported by _Layout.of
+        fixed = 0.0 if block.fixed_torque is None else block.fixed_torque
+        return dataclasses.replace(
+            block, route_matrix=route[:, self.free_p],
+            route_offset=block.route_offset + route[:, ~self.free_p] @ self.fixed_p[~self.free_p],
+            spring_matrix=spring[:, self.free_k],
+            fixed_torque=fixed + spring[:, ~self.free_k] @ self.fixed_k[~self.free_k])
+
+    def full(self, p: FloatArray, k: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """All parameters from the free ones."""
+        full_p, full_k = self.fixed_p.copy(), self.fixed_k.copy()
+        full_p[self.free_p], full_k[self.free_k] = p, k
+        return full_p, full_k
+
+
+def _reduce_rows(matrix: FloatArray | None, rhs: FloatArray | None, free: np.ndarray,
+                 fixed: FloatArray, kind: str) -> tuple[FloatArray | None, FloatArray | None]:
+    """Rows over the free columns; rows left without free entries must already hold."""
+    if matrix is None or rhs is None:
+        return None, None
+    matrix = np.asarray(matrix, float)
+    if matrix.ndim != 2 or matrix.shape[1] != free.size:
+        return matrix, np.asarray(rhs, float)  # reported by DesignBounds.check
+    moved = np.asarray(rhs, float) - matrix[:, ~free] @ fixed[~free]
+    reduced = matrix[:, free]
+    empty = ~np.any(reduced != 0.0, axis=1)
+    scale = 1e-9 * max(1.0, float(np.max(np.abs(fixed), initial=0.0)))
+    broken = moved[empty] < -scale if kind == "inequality" else np.abs(moved[empty]) > scale
+    if np.any(broken):
+        raise ProblemDefinitionError(f"a parameter {kind} cannot hold with the fixed "
+                                     f"parameters (rows {np.flatnonzero(empty)[broken].tolist()})")
+    if np.all(empty):
+        return None, None
+    return reduced[~empty], moved[~empty]
 
 
 @dataclass(frozen=True, slots=True)
@@ -275,8 +359,8 @@ def _solve_piqp(layout: _Layout, equality: sp.csc_matrix, rhs: FloatArray, lower
 
     solver = piqp.SparseSolver()
     solver.settings.verbose = False
-    solver.settings.eps_abs = 1e-9
-    solver.settings.eps_rel = 1e-10
+    solver.settings.eps_abs = 1e-7  # scaled units (N·mm, mm); tighter stalls on large pools
+    solver.settings.eps_rel = 1e-8
     solver.settings.max_iter = 500
     solver.setup(_hessian(layout), np.zeros(layout.width), equality, rhs, general, None,
                  general_upper, lower, upper)
