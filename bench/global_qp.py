@@ -72,7 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             verdict = ("PASS" if seconds < TARGETS[size] else "FAIL") if backend == "piqp" \
                 else "reference, not the default"
             print(f"  {size:6d} grasps  {backend:8s} {seconds:7.2f} s  objective "
-                  f"{results[backend].objective:.6e}  target < {TARGETS[size]:g} s: {verdict}"
+                  f"{results[backend].objective:.6e} [{results[backend].status}]  target < "
+                  f"{TARGETS[size]:g} s: {verdict}"
                   f"  (paper: < 60 s for 70 grasps)")
         if len(results) == 2:
             a, b = results["piqp"].objective, results["clarabel"].objective
