@@ -14,11 +14,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from underact.design.global_qp import DesignBounds, GraspBlocks
-from underact.mechanics.assembly import build_contact_maps
+from underact.design.grasp_maps import grasp_maps
 from underact.model.grasp import Grasp
 from underact.model.gripper import GripperDesign, route_matrix
 from underact.model.hand import Hand
-from underact.tolerances import DEFAULT_TOLERANCES
 
 __all__ = ["gripper_blocks", "protocol_bounds", "route_validity_rows"]
 
@@ -29,39 +28,15 @@ N_MM_PER_RAD = 1e-3
 def gripper_blocks(hand: Hand, grasps: Sequence[Grasp], *,
                    friction_edges: int = 8) -> list[GraspBlocks]:
     """The :class:`GraspBlocks` of each grasp of the paper gripper ``hand``."""
-    q = np.array([hand.joint_vector(g.joint_values, what=f"grasp {g.id!r}") for g in grasps])
-    kinematics = hand.compute_kinematics_batch(
-        q, base_poses=[g.base_pose for g in grasps],
-        contact_bodies=[g.contact_bodies for g in grasps],
-        contact_points=[g.contact_points for g in grasps],
-        limit_tolerance=DEFAULT_TOLERANCES.limit_contact)
-    counts = [len(g.contacts) for g in grasps]
-    maps = build_contact_maps(
-        normals=np.concatenate([g.contact_normals for g in grasps]),
-        points=np.concatenate([g.contact_points for g in grasps]),
-        mu=np.concatenate([g.contact_mu for g in grasps]),
-        torsional_mu=np.concatenate([g.contact_torsional_mu for g in grasps]),
-        jacobians=kinematics.contact_jacobians,
-        object_centers=np.repeat([g.object.center_of_mass for g in grasps], counts, axis=0),
-        rhos=np.repeat([g.object.rho for g in grasps], counts), num_edges=friction_edges)
-    starts = np.searchsorted(maps.contact_index, np.cumsum([0, *counts])).tolist()
     blocks = []
-    for j, grasp in enumerate(grasps):
-        columns = slice(starts[j], starts[j + 1])
-        matrix, offset = route_matrix(q[j])
-        blocks.append(GraspBlocks(
-            id=grasp.id, hand_map=maps.hand_map[:, columns],
-            grasp_map=maps.grasp_map[:, columns],
-            limit_map=_limit_map(kinematics.at_lower_limit[j], kinematics.at_upper_limit[j]),
-            route_matrix=matrix, route_offset=offset, spring_matrix=-np.diag(q[j])))
+    for grasp, maps in zip(grasps, grasp_maps(hand, grasps, friction_edges=friction_edges),
+                           strict=True):
+        matrix, offset = route_matrix(maps.joint_values)
+        blocks.append(GraspBlocks(id=grasp.id, hand_map=maps.hand_map, grasp_map=maps.grasp_map,
+                                  limit_map=maps.limit_map, route_matrix=matrix,
+                                  route_offset=offset,
+                                  spring_matrix=-np.diag(maps.joint_values)))
     return blocks
-
-
-def _limit_map(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    nv = lower.size
-    columns = [np.eye(nv)[:, j] for j in np.flatnonzero(lower)]
-    columns += [-np.eye(nv)[:, j] for j in np.flatnonzero(upper)]
-    return np.column_stack(columns) if columns else np.zeros((nv, 0))
 
 
 def route_validity_rows(joint_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -24,11 +24,10 @@ import numpy as np
 
 from underact.design.design_file import DesignParameter, DesignSpace
 from underact.design.global_qp import DesignBounds, GraspBlocks
+from underact.design.grasp_maps import grasp_maps
 from underact.exceptions import InputError, ModelError, format_choices
-from underact.mechanics.assembly import build_contact_maps
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
-from underact.tolerances import DEFAULT_TOLERANCES
 from underact.typed import FloatArray
 
 __all__ = ["design_blocks", "design_bounds", "export_design"]
@@ -77,22 +76,7 @@ def design_blocks(hand: Hand, grasps: Sequence[Grasp], space: DesignSpace, *,
     _check_space(hand, space)
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
     ratio = hand.actuation.tendon_ratio[:, 0]
-    q = np.array([hand.joint_vector(g.joint_values, what=f"grasp {g.id!r}") for g in grasps])
-    kinematics = hand.compute_kinematics_batch(
-        q, base_poses=[g.base_pose for g in grasps],
-        contact_bodies=[g.contact_bodies for g in grasps],
-        contact_points=[g.contact_points for g in grasps],
-        limit_tolerance=DEFAULT_TOLERANCES.limit_contact)
-    counts = [len(g.contacts) for g in grasps]
-    maps = build_contact_maps(
-        normals=np.concatenate([g.contact_normals for g in grasps]),
-        points=np.concatenate([g.contact_points for g in grasps]),
-        mu=np.concatenate([g.contact_mu for g in grasps]),
-        torsional_mu=np.concatenate([g.contact_torsional_mu for g in grasps]),
-        jacobians=kinematics.contact_jacobians,
-        object_centers=np.repeat([g.object.center_of_mass for g in grasps], counts, axis=0),
-        rhos=np.repeat([g.object.rho for g in grasps], counts), num_edges=friction_edges)
-    starts = np.searchsorted(maps.contact_index, np.cumsum([0, *counts])).tolist()
+    per_grasp = grasp_maps(hand, grasps, friction_edges=friction_edges)
     route, replaced = _route_matrix(hand, arms, ratio)
     joint_index = {name: j for j, name in enumerate(hand.joint_names)}
     stiffness = np.array(hand.mj_model.jnt_stiffness, dtype=float)
@@ -101,20 +85,18 @@ def design_blocks(hand: Hand, grasps: Sequence[Grasp], space: DesignSpace, *,
     for parameter in springs:
         named[[joint_index[e[0]] for e in parameter.entries]] = True
     blocks = []
-    for j, grasp in enumerate(grasps):
-        columns = slice(starts[j], starts[j + 1])
-        offset = -kinematics.tendon_jacobian[j].T @ ratio - replaced
-        deflection = q[j] - rest
+    for grasp, maps in zip(grasps, per_grasp, strict=True):
+        offset = -maps.tendon_jacobian.T @ ratio - replaced
+        deflection = maps.joint_values - rest
         spring_matrix = np.zeros((len(hand.joint_names), len(springs)))
         for k, parameter in enumerate(springs):
             for (joint,) in parameter.entries:
                 spring_matrix[joint_index[joint], k] = -deflection[joint_index[joint]]
-        fixed = np.where(named, 0.0, -stiffness * deflection)
         blocks.append(GraspBlocks(
-            id=grasp.id, hand_map=maps.hand_map[:, columns], grasp_map=maps.grasp_map[:, columns],
-            limit_map=_limit_map(kinematics.at_lower_limit[j], kinematics.at_upper_limit[j]),
-            route_matrix=route, route_offset=offset, spring_matrix=spring_matrix,
-            fixed_torque=fixed))
+            id=grasp.id, hand_map=maps.hand_map, grasp_map=maps.grasp_map,
+            limit_map=maps.limit_map, route_matrix=route, route_offset=offset,
+            spring_matrix=spring_matrix,
+            fixed_torque=np.where(named, 0.0, -stiffness * deflection)))
     return blocks
 
 
@@ -132,13 +114,6 @@ def _route_matrix(hand: Hand, arms: Sequence[DesignParameter],
             matrix[joint_index[joint], column] += r
             replaced[joint_index[joint]] += r * -coefficients.get((tendon, joint), 0.0)
     return matrix, replaced
-
-
-def _limit_map(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    nv = lower.size
-    columns = [np.eye(nv)[:, j] for j in np.flatnonzero(lower)]
-    columns += [-np.eye(nv)[:, j] for j in np.flatnonzero(upper)]
-    return np.column_stack(columns) if columns else np.zeros((nv, 0))
 
 
 def design_bounds(space: DesignSpace) -> DesignBounds:
