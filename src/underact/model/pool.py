@@ -39,7 +39,7 @@ class ObjectRef:
     name
         Key in the pool's ``objects`` table; grasps refer to it by ``object.name``.
     source
-        ``builtin:NAME`` or a mesh path (relative to the pool file's folder when saved).
+        ``builtin:NAME`` or the absolute path of the mesh file.
     sha256
         Digest of the mesh file, or of the built-in's generated mesh.
     unit
