@@ -12,6 +12,9 @@
     The paper's gripper (Fig 4) with its ad-hoc design: three 20 mm links per finger, joint
     radius 5 mm, route offsets 5 mm, springs 1 N·mm/rad, fingers 100 mm apart
     (:mod:`underact.model.gripper`).
+``sdm``
+    A Harvard/SDM-style hand: four two-joint fingers, one actuator, torque ratio 0.6 and
+    stiffness ratio 0.5 (:mod:`underact.model.sdm_hand`).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from underact.model.builtin import FingerSpec, planar_hand_xml
 from underact.model.demo import demo_hand_xml
 from underact.model.gripper import GripperDesign, gripper_xml
 from underact.model.hand import Hand
+from underact.model.sdm_hand import sdm_hand_xml
 
 __all__ = ["BUILTIN_HANDS", "builtin_hand_xml", "load_hand", "two_finger_xml"]
 
@@ -48,6 +52,7 @@ BUILTIN_HANDS: dict[str, Callable[[], str]] = {
     "planar-gripper": demo_hand_xml,
     "two-finger": two_finger_xml,
     "paper-gripper": lambda: gripper_xml(GripperDesign.ad_hoc()),
+    "sdm": sdm_hand_xml,
 }
 
 
