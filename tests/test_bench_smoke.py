@@ -36,3 +36,30 @@ def test_bench_runs_in_quickest_mode(monkeypatch: pytest.MonkeyPatch,
     for section in ("machine", "throughput", "accuracy", "targets"):
         assert section in out
     assert "assembly + solve (nnls)" in out
+
+
+def _load(name: str, monkeypatch: pytest.MonkeyPatch):  # noqa: ANN202
+    path = BENCH.parent / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"underact_bench_{name}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_global_qp_bench_runs_quick(monkeypatch: pytest.MonkeyPatch,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    assert _load("global_qp", monkeypatch).main(["--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "140 grasps  piqp" in out and "piqp vs clarabel" in out
+
+
+@pytest.mark.slow
+def test_pool_bench_runs_quick(monkeypatch: pytest.MonkeyPatch,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    module = _load("pools", monkeypatch)
+    assert module.main(["--quick", "--workers", "1", "--no-linf", "--spacing", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "approaches/s" in out and "per object" in out
