@@ -123,6 +123,8 @@ def test_bad_problems_are_rejected() -> None:
         solve_global_design([block], wrong)
     with pytest.raises(ProblemDefinitionError, match="amplitude_sum"):
         solve_global_design([block], bounds, amplitude_sum=0.0)
+    with pytest.raises(ProblemDefinitionError, match="tendon_force"):
+        solve_global_design([block], bounds, tendon_force=-1.0)
 
 
 def test_optimised_routes_stay_valid_at_every_pool_posture(

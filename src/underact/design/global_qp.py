@@ -194,6 +194,8 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
     bounds.check()
     if amplitude_sum is not None and not amplitude_sum > 0:
         raise ProblemDefinitionError(f"amplitude_sum must be > 0 N or None, got {amplitude_sum}")
+    if not (np.isfinite(tendon_force) and tendon_force > 0):
+        raise ProblemDefinitionError(f"tendon_force must be > 0 N, got {tendon_force}")
     reduced = _Reduction.of(bounds)
     blocks = [reduced.block(b) for b in blocks]
     bounds = reduced.bounds
