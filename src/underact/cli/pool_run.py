@@ -19,6 +19,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from underact.cli.common import make_folder
 from underact.exceptions import InputError, ModelError
 from underact.model.hand import Hand
 
@@ -35,6 +36,7 @@ def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: floa
 
     if not object_names:
         raise InputError("--objects lists no object")
+    make_folder(out.resolve().parent)  # before the work, not after it
     hand_model = _load_hand(hand)
     objects = [get_object(name, unit=unit) for name in object_names]  # type: ignore[arg-type]
     settings = PoolSettings(spacing=spacing, rolls=rolls, min_epsilon=min_epsilon,
