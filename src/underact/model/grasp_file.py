@@ -12,7 +12,7 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +28,6 @@ __all__ = ["FORMAT", "READABLE_VERSIONS", "VERSION", "GraspSet", "grasp_to_dict"
 FORMAT = "underact.grasps"
 VERSION = 2  # the newest version this module writes (version 1 files carry no pool fields)
 READABLE_VERSIONS = (1, 2)
-_T = TypeVar("_T")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
