@@ -293,10 +293,12 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
         if not np.isfinite(tensor.sum()):  # one scan per chunk; the QPs then skip theirs
             raise ProblemDefinitionError(f"the {name} of this batch contains NaN or inf "
                                          "(a non-finite joint value, point or tension?)")
+    local_contact = maps.contact_index - contact_start[owner]  # contact index within its grasp
     contact_at, generator_at = contact_start.tolist(), generator_start.tolist()
     limit_at, scales = limits.start.tolist(), scale.tolist()  # Python ints: cheap per grasp
     return [
-        _problem(part, b, maps, equality, rhs, objective, blocks, context, layout, limits,
+        _problem(part, b, maps, local_contact, equality, rhs, objective, blocks, context,
+                 layout, limits,
                  slice(contact_at[b], contact_at[b + 1]),
                  slice(generator_at[b], generator_at[b + 1]),
                  slice(limit_at[b], limit_at[b + 1]), scales[b], row_length[b])
@@ -395,7 +397,8 @@ def _equality_rows(kinematics: KinematicsBatch, maps: ContactMaps,
     return equality, rhs
 
 
-def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
+def _problem(part: _GraspPart, b: int, maps: ContactMaps, local_contact: IntArray,
+             equality: FloatArray,
              rhs: FloatArray, objective: FloatArray, blocks: ActuationBlocks,
              context: _HandContext, layout: _BatchLayout, limits: _LimitColumns,
              contacts: slice, columns: slice, reactions: slice, scale: float,
@@ -417,8 +420,8 @@ def _problem(part: _GraspPart, b: int, maps: ContactMaps, equality: FloatArray,
         joint_row_length=row_length, layout=own, actuator_offset=blocks.offset,
         tendon_ratio=context.tendon_ratio, limit_joint=limits.joint[reactions],
         limit_sign=limits.sign[reactions], generators=maps.generators[columns],
-        contact_index=maps.contact_index[columns] - contacts.start,
+        contact_index=local_contact[columns],
         contact_points=part.points, contact_normals=maps.normals[contacts],
-        object_center=np.asarray(part.center, dtype=float), rho=float(part.rho),
+        object_center=part.center, rho=part.rho,
         contact_bodies=part.bodies, joint_names=joint_names, tendon_names=tendon_names,
         actuator_names=actuator_names, tolerances=tolerances)
