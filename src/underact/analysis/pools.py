@@ -267,11 +267,11 @@ def _close(scene: Scene, pose: Pose, annotations: HandAnnotations, approach: App
                                         strict=True)),
                   object=grasp_object, base_pose=closed.base_pose,
                   contacts=tuple(c.to_contact(obj.mu) for c in closed.contacts))
-    quality = quality_of_grasp(grasp, num_edges=settings.friction_edges, linf=False)
+    quality = quality_of_grasp(grasp, num_edges=settings.friction_edges,
+                               linf=settings.epsilon_linf,
+                               linf_min_epsilon_l1=settings.min_epsilon)
     if not quality.force_closure or quality.epsilon_l1 < settings.min_epsilon:
         return None
-    if settings.epsilon_linf:
-        quality = quality_of_grasp(grasp, num_edges=settings.friction_edges)
     record = GraspRecord(quality=QualityRecord(force_closure=True,
                                                epsilon_l1=quality.epsilon_l1,
                                                epsilon_linf=quality.epsilon_linf),

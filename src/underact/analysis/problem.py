@@ -167,7 +167,7 @@ def build_equilibrium_problems(
     """
     if not grasps:
         return []
-    kinematics = _grasp_kinematics(hand, grasps, tolerances)
+    kinematics = hand.grasp_kinematics(grasps, limit_tolerance=tolerances.limit_contact)
     parts = [_GraspPart.of(g) for g in grasps]
     blocks = build_actuation_blocks(actuation, hand.actuator_names, hand.actuation.tendon_ratio)
     context = _HandContext(np.array([t == "slide" for t in hand.joint_types]),
@@ -210,16 +210,6 @@ def assemble_equilibrium_problem(
                            (joint_names, tendon_names, actuator_names), tolerances)
     return _assemble([part], KinematicsBatch.stack([kinematics]), blocks, context,
                      friction_edges)[0]
-
-
-def _grasp_kinematics(hand: Hand, grasps: Sequence[Grasp],
-                      tolerances: Tolerances) -> KinematicsBatch:
-    q = np.array([hand.joint_vector(g.joint_values, what=f"grasp {g.id!r}") for g in grasps])
-    return hand.compute_kinematics_batch(
-        q, base_poses=[g.base_pose for g in grasps],
-        contact_bodies=[g.contact_bodies for g in grasps],
-        contact_points=[g.contact_points for g in grasps],
-        limit_tolerance=tolerances.limit_contact)
 
 
 @dataclass(frozen=True, slots=True)

@@ -130,7 +130,8 @@ def contact_wrenches(points: FloatArray, normals: FloatArray, mu: float | FloatA
 def grasp_quality(points: FloatArray, normals: FloatArray, mu: float | FloatArray, *,
                   center_of_mass: FloatArray, rho: float, num_edges: int = 8,
                   torsional_mu: float | FloatArray | None = None, planar: bool = False,
-                  tolerance: float = 1e-9, linf: bool = True) -> GraspQuality:
+                  tolerance: float = 1e-9, linf: bool = True,
+                  linf_min_epsilon_l1: float = 0.0) -> GraspQuality:
     """Force closure and ε (L1 and L∞) of a set of contacts.
 
     Parameters
@@ -141,6 +142,9 @@ def grasp_quality(points: FloatArray, normals: FloatArray, mu: float | FloatArra
         ≥ 0, dimensionless: force closure needs ``ε_1 > tolerance``.
     linf
         Also compute ε_∞ (else ``epsilon_linf`` is None).
+    linf_min_epsilon_l1
+        Compute ε_∞ only for grasps with ``ε_1 ≥`` this (None below it): a filter on ε_1 need
+        not pay for ε_∞ of the grasps it drops.
 
     Returns
     -------
@@ -162,11 +166,11 @@ def grasp_quality(points: FloatArray, normals: FloatArray, mu: float | FloatArra
         raise ProblemDefinitionError(f"tolerance must be finite and >= 0, got {tolerance}")
     data = _validate(points, normals, mu, torsional_mu, center_of_mass, rho, planar)
     wrenches, index = _edge_wrenches(data, num_edges)
-    return _quality(wrenches, index, tolerance, linf)
+    return _quality(wrenches, index, tolerance, linf, linf_min_epsilon_l1)
 
 
 def quality_of_grasp(grasp: Grasp, *, num_edges: int = 8, tolerance: float = 1e-9,
-                     linf: bool = True) -> GraspQuality:
+                     linf: bool = True, linf_min_epsilon_l1: float = 0.0) -> GraspQuality:
     """Spatial :func:`grasp_quality` of a :class:`~underact.model.grasp.Grasp`.
 
     Uses its contact points, normals, μ, torsional μ and its object's centre of mass and ρ.
@@ -175,7 +179,8 @@ def quality_of_grasp(grasp: Grasp, *, num_edges: int = 8, tolerance: float = 1e-
     return grasp_quality(grasp.contact_points, grasp.contact_normals, grasp.contact_mu,
                          center_of_mass=grasp.object.center_of_mass, rho=grasp.object.rho,
                          num_edges=num_edges, torsional_mu=grasp.contact_torsional_mu,
-                         tolerance=tolerance, linf=linf)
+                         tolerance=tolerance, linf=linf,
+                         linf_min_epsilon_l1=linf_min_epsilon_l1)
 
 
 def grasp_qualities(grasps: Iterable[Grasp], *, num_edges: int = 8,
@@ -288,8 +293,8 @@ def _planar_wrenches(data: _Contacts) -> tuple[FloatArray, IntArray]:
 # ----------------------------------------------------------------------------- hulls
 
 
-def _quality(wrenches: FloatArray, index: IntArray, tolerance: float,
-             linf: bool) -> GraspQuality:
+def _quality(wrenches: FloatArray, index: IntArray, tolerance: float, linf: bool,
+             linf_min_epsilon_l1: float) -> GraspQuality:
     """ε_1 from the hull of all edges; ε_∞ by support-point refinement, only in force closure."""
     count, dimension = wrenches.shape
     epsilon_l1 = 0.0
@@ -298,7 +303,8 @@ def _quality(wrenches: FloatArray, index: IntArray, tolerance: float,
     if epsilon_l1 <= tolerance:
         return GraspQuality(force_closure=False, epsilon_l1=0.0, epsilon_linf=0.0,
                             num_wrenches=count, dimension=dimension)
-    epsilon_linf = _linf_depth(wrenches, _per_contact(wrenches, index)) if linf else None
+    wanted = linf and epsilon_l1 >= linf_min_epsilon_l1
+    epsilon_linf = _linf_depth(wrenches, _per_contact(wrenches, index)) if wanted else None
     return GraspQuality(force_closure=True, epsilon_l1=epsilon_l1, epsilon_linf=epsilon_linf,
                         num_wrenches=count, dimension=dimension)
 

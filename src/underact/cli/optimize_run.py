@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from rich.table import Table
 from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.common import console, make_folder
 from underact.design.global_qp import GlobalDesignResult
+from underact.design.gripper_study import GripperStudy, StudyRow
 from underact.exceptions import InputError
 from underact.model.grasp import Grasp
 
@@ -91,11 +93,11 @@ def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
     return grasps
 
 
-def _write_outputs(out: Path, study: object) -> None:
+def _write_outputs(out: Path, study: GripperStudy) -> None:
     from underact.model.gripper import gripper_xml
     from underact.report.figures import plot_unbalanced_torques
 
-    rows = study.rows  # type: ignore[attr-defined]
+    rows = study.rows
     table = io.StringIO()
     writer = csv.writer(table, lineterminator="\n")
     writer.writerow(["design", *_COLUMNS])
@@ -107,7 +109,7 @@ def _write_outputs(out: Path, study: object) -> None:
     torques = io.StringIO()
     writer = csv.writer(torques, lineterminator="\n")
     writer.writerow(["grasp", *(f"{row.name} [N·mm]" for row in rows)])
-    for index, grasp_id in enumerate(study.grasp_ids):  # type: ignore[attr-defined]
+    for index, grasp_id in enumerate(study.grasp_ids):
         writer.writerow([grasp_id, *(f"{row.limit_torque[index] * 1e3:.6g}" for row in rows)])
     write_text_atomic(out / "unbalanced.csv", torques.getvalue())
     plot_unbalanced_torques({row.name: row.limit_torque * 1e3 for row in rows},
@@ -121,24 +123,24 @@ def _write_outputs(out: Path, study: object) -> None:
     write_json_atomic(out / "summary.json", summary)
 
 
-def _median(values: object) -> float:
+def _median(values: np.ndarray) -> float:
     return float(np.median(np.asarray(values)))
 
 
-def _markdown(rows: object) -> str:
+def _markdown(rows: Sequence[StudyRow]) -> str:
     lines = ["| design | l0 [mm] | l1 [mm] | l2 [mm] | k0 [N·mm/rad] | k1 | k2 | r [mm] | "
              "d [mm] | median unbalanced [N·mm] |", "|---" * 10 + "|"]
-    for row in rows:  # type: ignore[attr-defined]
+    for row in rows:
         entry = row.table_entry()
         values = " | ".join(f"{entry[c]:.2f}" for c in _COLUMNS)
         lines.append(f"| {row.name} | {values} | {1e3 * _median(row.limit_torque):.3g} |")
     return "\n".join(lines) + "\n"
 
 
-def _print_table(study: object) -> None:
+def _print_table(study: GripperStudy) -> None:
     table = Table("design", *_COLUMNS, "median unbalanced [N·mm]",
                   title="Table 1 (one finger; mm and N·mm/rad)")
-    for row in study.rows:  # type: ignore[attr-defined]
+    for row in study.rows:
         entry = row.table_entry()
         table.add_row(row.name, *(f"{entry[c]:.2f}" for c in _COLUMNS),
                       f"{1e3 * _median(row.limit_torque):.3g}")

@@ -58,7 +58,8 @@ def generate(
             raise InputError(f"--unit must be 'm' or 'mm', got {unit!r}")
         return run_generate(hand=hand, object_names=[o for o in objects.split(",") if o],
                             out=out, spacing=spacing, rolls=rolls, min_epsilon=min_epsilon,
-                            unit=unit, linf=linf, workers=workers, cache_dir=cache_dir,
+                            unit="mm" if unit == "mm" else "m", linf=linf, workers=workers,
+                            cache_dir=cache_dir,
                             command=_command_line())
 
     guard(run)

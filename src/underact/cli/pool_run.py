@@ -7,7 +7,7 @@ import os
 import sys
 from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.progress import (
@@ -23,9 +23,13 @@ from underact.cli.common import make_folder
 from underact.exceptions import InputError, ModelError
 from underact.model.hand import Hand
 
+if TYPE_CHECKING:
+    from underact.model.annotations import Symmetry
+    from underact.model.objects import Unit
+
 
 def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: float, rolls: int,
-                 min_epsilon: float, unit: str, linf: bool, workers: int,
+                 min_epsilon: float, unit: Unit, linf: bool, workers: int,
                  cache_dir: Path | None,
                  command: str) -> int:
     """Generate and save a pool; print a per-object summary on stderr."""
@@ -38,7 +42,7 @@ def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: floa
         raise InputError("--objects lists no object")
     make_folder(out.resolve().parent)  # before the work, not after it
     hand_model = _load_hand(hand)
-    objects = [get_object(name, unit=unit) for name in object_names]  # type: ignore[arg-type]
+    objects = [get_object(name, unit=unit) for name in object_names]
     settings = PoolSettings(spacing=spacing, rolls=rolls, min_epsilon=min_epsilon,
                             epsilon_linf=linf)
     executor = _executor(workers)
@@ -132,7 +136,7 @@ def _hand_reference(hand: str, out: Path) -> tuple[str | None, str | None]:
     return os.path.relpath(path.resolve(), out.resolve().parent), sha256_file(path)
 
 
-def _read_symmetry(path: Path, hand: Hand) -> Any:
+def _read_symmetry(path: Path, hand: Hand) -> Symmetry:
     from underact.model.annotations import make_symmetry
 
     try:

@@ -44,12 +44,8 @@ class GraspMaps:
 def grasp_maps(hand: Hand, grasps: Sequence[Grasp], *, friction_edges: int = 8
                ) -> list[GraspMaps]:
     """:class:`GraspMaps` of every grasp, the algebra on stacked arrays."""
-    q = np.array([hand.joint_vector(g.joint_values, what=f"grasp {g.id!r}") for g in grasps])
-    kinematics = hand.compute_kinematics_batch(
-        q, base_poses=[g.base_pose for g in grasps],
-        contact_bodies=[g.contact_bodies for g in grasps],
-        contact_points=[g.contact_points for g in grasps],
-        limit_tolerance=DEFAULT_TOLERANCES.limit_contact)
+    kinematics = hand.grasp_kinematics(grasps, limit_tolerance=DEFAULT_TOLERANCES.limit_contact)
+    q = kinematics.joint_values
     counts = [len(g.contacts) for g in grasps]
     maps = build_contact_maps(
         normals=np.concatenate([g.contact_normals for g in grasps]),

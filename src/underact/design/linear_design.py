@@ -47,11 +47,11 @@ def _fixed_tendon_coefficients(hand: Hand) -> dict[tuple[str, str], float]:
     return coefficients
 
 
-def _check_space(hand: Hand, space: DesignSpace) -> None:
+def _check_space(hand: Hand, space: DesignSpace,
+                 fixed: dict[tuple[str, str], float]) -> None:
     if len(hand.actuator_names) != 1:
         raise ModelError(f"{hand.source}: the global design QP needs exactly one actuator, "
                          f"found {list(hand.actuator_names)}")
-    fixed = _fixed_tendon_coefficients(hand)
     fixed_tendons = {t for t, _ in fixed}
     for parameter in space.parameters:
         for entry in parameter.entries:
@@ -73,11 +73,12 @@ def _check_space(hand: Hand, space: DesignSpace) -> None:
 def design_blocks(hand: Hand, grasps: Sequence[Grasp], space: DesignSpace, *,
                   friction_edges: int = 8) -> list[GraspBlocks]:
     """The :class:`GraspBlocks` of each grasp under the design space (module docstring)."""
-    _check_space(hand, space)
+    coefficients = _fixed_tendon_coefficients(hand)
+    _check_space(hand, space, coefficients)
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
     ratio = hand.actuation.tendon_ratio[:, 0]
     per_grasp = grasp_maps(hand, grasps, friction_edges=friction_edges)
-    route, replaced = _route_matrix(hand, arms, ratio)
+    route, replaced = _route_matrix(hand, arms, ratio, coefficients)
     joint_index = {name: j for j, name in enumerate(hand.joint_names)}
     stiffness = np.array(hand.mj_model.jnt_stiffness, dtype=float)
     rest = np.array(hand.mj_model.qpos_spring, dtype=float)
@@ -100,10 +101,9 @@ def design_blocks(hand: Hand, grasps: Sequence[Grasp], space: DesignSpace, *,
     return blocks
 
 
-def _route_matrix(hand: Hand, arms: Sequence[DesignParameter],
-                  ratio: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _route_matrix(hand: Hand, arms: Sequence[DesignParameter], ratio: FloatArray,
+                  coefficients: dict[tuple[str, str], float]) -> tuple[FloatArray, FloatArray]:
     """B (nv, P) and the MJCF torque the parameters replace, per unit actuator force."""
-    coefficients = _fixed_tendon_coefficients(hand)
     tendon_index = {name: i for i, name in enumerate(hand.tendon_names)}
     joint_index = {name: j for j, name in enumerate(hand.joint_names)}
     matrix = np.zeros((len(hand.joint_names), len(arms)))

@@ -31,6 +31,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -39,6 +40,9 @@ from underact.exceptions import ModelError, format_choices
 from underact.model.pose import Pose
 from underact.typed import BoolArray, FloatArray
 from underact.warnings import ModelWarning
+
+if TYPE_CHECKING:
+    from underact.model.grasp import Grasp
 
 __all__ = ["Actuation", "Hand", "HandKinematics", "JointType", "KinematicsBatch"]
 
@@ -438,6 +442,23 @@ class Hand:
                               spring_torque=batch.spring_torque[0],
                               at_lower_limit=batch.at_lower_limit[0],
                               at_upper_limit=batch.at_upper_limit[0])
+
+    def grasp_kinematics(self, grasps: Sequence[Grasp], *,
+                         limit_tolerance: float) -> KinematicsBatch:
+        """:meth:`compute_kinematics_batch` at the postures, base poses and contacts of grasps.
+
+        Raises
+        ------
+        ModelError
+            A grasp names unknown or misses joints (the message names the grasp).
+        """
+        q = np.array([self.joint_vector(g.joint_values, what=f"grasp {g.id!r}")
+                      for g in grasps])
+        return self.compute_kinematics_batch(
+            q, base_poses=[g.base_pose for g in grasps],
+            contact_bodies=[g.contact_bodies for g in grasps],
+            contact_points=[g.contact_points for g in grasps],
+            limit_tolerance=limit_tolerance)
 
     def compute_kinematics_batch(
         self,
