@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_unbalanced_torques"]
+from underact.exceptions import InputError
+
+__all__ = ["plot_design_contours", "plot_unbalanced_torques"]
 
 
 def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], path: Path, *,
@@ -41,3 +44,117 @@ def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], 
     figure.savefig(temporary)
     plt.close(figure)
     temporary.replace(path)
+
+
+_CONTOUR_SIZE_IN = (12.0, 8.0)  # [in] at _CONTOUR_DPI: 1440 × 960 px
+_CONTOUR_DPI = 120
+_MAX_PANELS = 12
+
+
+def plot_design_contours(x_name: str, x_values: Sequence[float] | np.ndarray, y_name: str,
+                         y_values: Sequence[float] | np.ndarray,
+                         maps: Mapping[str, Sequence[Sequence[float]] | np.ndarray],
+                         path: Path | str, *, optimum: tuple[float, float] | None = None,
+                         title: str = "Stable grasps over the design grid "
+                                      "(normalised per object)") -> None:
+    """Fig-3-style plot: one filled contour panel per map; darker means more stable grasps.
+
+    The panels (in the order of ``maps``: the objects, then the caller's ``"average"``) share one
+    grey scale from 0 (white) to 1 (black) and one colour bar, are laid out on a grid of up to 4
+    columns, and all mark ``optimum``. The PNG is 1440 × 960 px (12 × 8 in at 120 dpi) whatever
+    the number of panels.
+
+    Parameters
+    ----------
+    x_name, y_name
+        Parameter names, used as axis labels.
+    x_values, y_values
+        (nx,) and (ny,) float, strictly increasing grid values, at least 2 each.
+    maps
+        Panel title → (ny, nx) float in [0, 1] (row i is ``y_values[i]``, column j is
+        ``x_values[j]``), e.g. stable-grasp counts divided by the object's maximum over the grid.
+        1 to 12 panels.
+    path
+        PNG to write (written to a temporary name in the same folder, then moved into place).
+    optimum
+        (x, y) marked on every panel (a red star, also given in the title), e.g. the maximum
+        of the average; None: no mark.
+    title
+        Figure title.
+
+    Raises
+    ------
+    InputError
+        Empty or too many maps, a map of the wrong shape or with values outside [0, 1] (the
+        message names the map), a grid that is not strictly increasing, a non-finite optimum, or
+        a missing output folder.
+    """
+    x = _grid_axis(x_values, x_name)
+    y = _grid_axis(y_values, y_name)
+    panels = _contour_maps(maps, (y.size, x.size))
+    if optimum is not None and (len(optimum) != 2 or not np.all(np.isfinite(optimum))):
+        raise InputError(f"optimum must be two finite numbers (x, y), got {optimum!r}")
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: the folder {path.parent} does not exist")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    columns = min(len(panels), 4, math.ceil(math.sqrt(1.5 * len(panels))))
+    rows = math.ceil(len(panels) / columns)
+    figure, grid = plt.subplots(rows, columns, figsize=_CONTOUR_SIZE_IN, dpi=_CONTOUR_DPI,
+                                squeeze=False, sharex=True, sharey=True, layout="constrained")
+    levels = np.linspace(0.0, 1.0, 11)
+    filled = [axes.contourf(x, y, values, levels=levels, cmap="Greys", vmin=0.0, vmax=1.0)
+              for axes, values in zip(grid.flat, panels.values(), strict=False)]
+    for axes, name in zip(grid.flat, panels, strict=False):
+        if optimum is not None:
+            axes.plot([optimum[0]], [optimum[1]], marker="*", markersize=14, color="tab:red",
+                      markeredgecolor="white", linestyle="none", label="optimum")
+        axes.set_title(name, fontweight="bold" if name == "average" else "normal")
+        axes.set_xlabel(x_name)
+        axes.set_ylabel(y_name)
+        axes.tick_params(labelbottom=True, labelleft=True)
+    for axes in list(grid.flat)[len(panels):]:
+        axes.set_visible(False)
+    figure.colorbar(filled[0], ax=grid.ravel().tolist(), ticks=levels[::2],
+                    label="stable grasps / object's maximum over the grid")
+    if optimum is not None:
+        title += f"\n★ optimum: {x_name} = {optimum[0]:.4g}, {y_name} = {optimum[1]:.4g}"
+    figure.suptitle(title)
+    temporary = path.with_name(f".{path.name}.tmp.png")
+    try:
+        figure.savefig(temporary, dpi=_CONTOUR_DPI)
+        temporary.replace(path)
+    finally:
+        plt.close(figure)
+        temporary.unlink(missing_ok=True)
+
+
+def _grid_axis(values: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if array.ndim != 1 or array.size < 2:
+        raise InputError(f"{name} values must be a 1-D grid of at least 2, got shape "
+                         f"{array.shape}")
+    if not (np.all(np.isfinite(array)) and np.all(np.diff(array) > 0)):
+        raise InputError(f"{name} values must be finite and strictly increasing, got "
+                         f"{array.tolist()}")
+    return array
+
+
+def _contour_maps(maps: Mapping[str, Sequence[Sequence[float]] | np.ndarray],
+                  shape: tuple[int, int]) -> dict[str, np.ndarray]:
+    if not 1 <= len(maps) <= _MAX_PANELS:
+        raise InputError(f"maps must hold 1 to {_MAX_PANELS} panels, got {len(maps)}")
+    panels: dict[str, np.ndarray] = {}
+    for name, values in maps.items():
+        array = np.asarray(values, dtype=float)
+        if array.shape != shape:
+            raise InputError(f"map {name!r} has shape {array.shape}; expected {shape} "
+                             "(len(y_values), len(x_values))")
+        if not np.all((array >= 0) & (array <= 1)):
+            raise InputError(f"map {name!r} has values outside [0, 1] (or NaN)")
+        panels[name] = array
+    return panels

@@ -1,0 +1,64 @@
+"""Fig-3-style contour figure: renders headless, has the documented size, rejects bad shapes."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from underact.exceptions import InputError
+from underact.report.figures import plot_design_contours
+
+X = np.round(np.arange(0.2, 1.01, 0.2), 10)  # torque ratio, the paper's §4.1 grid
+Y = np.round(np.arange(0.1, 1.01, 0.1), 10)  # stiffness ratio
+OBJECTS = ("glass", "flask", "toy plane", "mug", "phone receiver")
+
+
+def maps() -> dict[str, np.ndarray]:
+    xx, yy = np.meshgrid(X, Y)
+    panels = {}
+    for i, name in enumerate(OBJECTS):
+        z = np.exp(-((xx - 0.5 - 0.05 * i) ** 2 / 0.08 + (yy - 0.3) ** 2 / 0.1))
+        panels[name] = z / z.max()
+    panels["average"] = np.mean(list(panels.values()), axis=0)
+    return panels
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    header = path.read_bytes()[:24]
+    assert header[:8] == b"\x89PNG\r\n\x1a\n" and header[12:16] == b"IHDR"
+    width, height = struct.unpack(">II", header[16:24])
+    return width, height
+
+
+@pytest.mark.parametrize("count", [1, 6, 8], ids=["one", "paper", "eight"])
+def test_contours_render(tmp_path: Path, count: int) -> None:
+    panels = dict(list(maps().items())[-count:])
+    path = tmp_path / "fig3.png"
+    plot_design_contours("torque ratio", X, "stiffness ratio", Y,
+                         panels if count <= 6 else {**panels, "extra 1": panels["average"],
+                                                    "extra 2": panels["average"]},
+                         path, optimum=(0.6, 0.3), title="test")
+    assert path.stat().st_size > 0
+    assert png_size(path) == (1440, 960)
+    assert [p.name for p in tmp_path.iterdir()] == ["fig3.png"]  # no temporary left behind
+
+
+def test_contours_reject_bad_input(tmp_path: Path) -> None:
+    path = tmp_path / "fig3.png"
+    good = maps()
+    with pytest.raises(InputError, match="'mug'"):
+        plot_design_contours("t", X, "s", Y, {**good, "mug": good["mug"].T}, path)
+    with pytest.raises(InputError, match="'flask'"):
+        plot_design_contours("t", X, "s", Y, {**good, "flask": good["flask"] * 2}, path)
+    with pytest.raises(InputError, match="s values"):
+        plot_design_contours("t", X, "s", Y[::-1], good, path)
+    with pytest.raises(InputError, match="maps"):
+        plot_design_contours("t", X, "s", Y, {}, path)
+    with pytest.raises(InputError, match="optimum"):
+        plot_design_contours("t", X, "s", Y, good, path, optimum=(np.nan, 0.3))
+    with pytest.raises(InputError, match="folder"):
+        plot_design_contours("t", X, "s", Y, good, tmp_path / "missing" / "fig3.png")
+    assert not path.exists()
