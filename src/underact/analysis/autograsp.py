@@ -29,7 +29,7 @@ from underact.model.scene import DEFAULT_TOUCH_DISTANCE, DetectedContact, Scene
 from underact.typed import BoolArray, FloatArray
 
 __all__ = ["ClosingSettings", "ClosedGrasp", "approach_until_contact", "close_fully_actuated",
-           "hand_reach"]
+           "ancestor_joints", "hand_reach"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -154,7 +154,7 @@ def close_fully_actuated(scene: Scene, base_pose: Pose, annotations: HandAnnotat
     ranges = np.asarray(model.jnt_range, dtype=float)
     sign = annotations.closing_sign
     limit = np.where(sign > 0, ranges[:, 1], ranges[:, 0])
-    ancestors = _ancestor_joints(scene)
+    ancestors = ancestor_joints(scene)
     q = annotations.open_posture.copy()
     active = sign * (limit - q) > 1e-12
     scene.place(base_pose, q)
@@ -201,7 +201,7 @@ def _advance(scene: Scene, pose: Pose, q: FloatArray, target: FloatArray, moving
     return q + low * (target - q), grazing
 
 
-def _ancestor_joints(scene: Scene) -> BoolArray:
+def ancestor_joints(scene: Scene) -> BoolArray:
     """(nbody, nv) bool: joint j moves body b (j sits on b or on a body proximal to it)."""
     model = scene.model
     nv = len(scene.hand.joint_names)

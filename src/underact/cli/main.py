@@ -34,6 +34,10 @@ def _register_subcommands() -> None:
     app.add_typer(pool_app, name="pool")
     app.add_typer(objects_app, name="objects")
     app.command("optimize", epilog=EPILOG)(optimize)
+    from underact.cli.sweep_cmd import SEARCH_EPILOG, SWEEP_EPILOG, search, sweep
+
+    app.command("sweep", epilog=SWEEP_EPILOG)(sweep)
+    app.command("search", epilog=SEARCH_EPILOG)(search)
 
 
 _register_subcommands()

@@ -13,6 +13,8 @@ joint is ``−moment_arm``) and **joint stiffnesses**. A design file names them:
     entries = [["left_flexor", "left_j1"], ["right_flexor", "right_j1"]]  # shared value
     min = 0.004
     max = 0.012
+    # scale = 1.0                         # optional: the MJCF gets value × scale, so a
+                                          # parameter can be a ratio to a reference value
 
     [[parameter]]
     name = "distal_stiffness"
@@ -42,7 +44,7 @@ from underact.exceptions import InputError
 
 __all__ = ["DesignParameter", "DesignSpace", "load_design"]
 
-_PARAMETER_FIELDS = {"name", "kind", "entries", "joints", "min", "max"}
+_PARAMETER_FIELDS = {"name", "kind", "entries", "joints", "min", "max", "scale"}
 _TOP_FIELDS = {"design", "parameter", "equality"}
 
 
@@ -59,7 +61,10 @@ class DesignParameter:
     entries
         moment_arm: (tendon, joint) pairs that share the value; stiffness: (joint,) 1-tuples.
     low, high
-        Bounds, low ≤ high.
+        Bounds, low ≤ high, in the parameter's own unit (before ``scale``).
+    scale
+        > 0: the MJCF value is ``value × scale`` (1 for a parameter in SI units; a reference
+        moment arm [m] or stiffness for a ratio such as the SDM hand's torque ratio).
     """
 
     name: str
@@ -67,6 +72,11 @@ class DesignParameter:
     entries: tuple[tuple[str, ...], ...]
     low: float
     high: float
+    scale: float = 1.0
+
+    def mjcf_value(self, value: float) -> float:
+        """The MJCF moment arm [m] or stiffness of a parameter value."""
+        return float(value) * self.scale
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -140,9 +150,13 @@ def _parameter(raw: Any, index: int, source: str) -> DesignParameter:
     low, high = _number(raw, "min", source, where), _number(raw, "max", source, where)
     if low > high:
         raise _error(source, where, f"min {low} > max {high}")
+    scale = _number({"scale": raw.get("scale", 1.0)}, "scale", source, where)
+    if scale <= 0:
+        raise _error(source, f"{where}.scale", f"must be > 0, got {scale}")
     if kind == "stiffness" and low < 0:
         raise _error(source, f"{where}.min", f"stiffness must be ≥ 0, got {low}")
-    return DesignParameter(name=name, kind=kind, entries=pairs, low=low, high=high)
+    return DesignParameter(name=name, kind=kind, entries=pairs, low=low, high=high,
+                           scale=scale)
 
 
 def load_design(path: str | Path) -> DesignSpace:

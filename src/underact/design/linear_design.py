@@ -30,7 +30,7 @@ from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.typed import FloatArray
 
-__all__ = ["design_blocks", "design_bounds", "export_design"]
+__all__ = ["design_blocks", "design_bounds", "design_variant", "export_design"]
 
 
 def _fixed_tendon_coefficients(hand: Hand) -> dict[tuple[str, str], float]:
@@ -92,7 +92,8 @@ def design_blocks(hand: Hand, grasps: Sequence[Grasp], space: DesignSpace, *,
         spring_matrix = np.zeros((len(hand.joint_names), len(springs)))
         for k, parameter in enumerate(springs):
             for (joint,) in parameter.entries:
-                spring_matrix[joint_index[joint], k] = -deflection[joint_index[joint]]
+                spring_matrix[joint_index[joint], k] = (-deflection[joint_index[joint]]
+                                                        * parameter.scale)
         blocks.append(GraspBlocks(
             id=grasp.id, hand_map=maps.hand_map, grasp_map=maps.grasp_map,
             limit_map=maps.limit_map, route_matrix=route, route_offset=offset,
@@ -111,7 +112,7 @@ def _route_matrix(hand: Hand, arms: Sequence[DesignParameter], ratio: FloatArray
     for column, parameter in enumerate(arms):
         for tendon, joint in parameter.entries:
             r = ratio[tendon_index[tendon]]
-            matrix[joint_index[joint], column] += r
+            matrix[joint_index[joint], column] += r * parameter.scale
             replaced[joint_index[joint]] += r * -coefficients.get((tendon, joint), 0.0)
     return matrix, replaced
 
@@ -153,11 +154,40 @@ def export_design(hand_file: Path, space: DesignSpace, p: FloatArray, k: FloatAr
             entry = fixed.find(f"joint[@joint='{joint}']")
             if entry is None:
                 entry = ET.SubElement(fixed, "joint", {"joint": joint})
-            entry.set("coef", f"{-float(value):.12g}")
+            entry.set("coef", f"{-parameter.mjcf_value(value):.12g}")
     for parameter, value in zip(springs, k, strict=True):
         for (joint,) in parameter.entries:
             element = root.find(f".//joint[@name='{joint}']")
             if element is None:
                 raise ModelError(f"{hand_file}: no <joint name={joint!r}> to update")
-            element.set("stiffness", f"{float(value):.12g}")
+            element.set("stiffness", f"{parameter.mjcf_value(value):.12g}")
     return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def design_variant(hand: Hand, space: DesignSpace, values: Sequence[float]) -> Hand:
+    """``hand`` with the design-space parameters set to ``values`` (file order).
+
+    Raises
+    ------
+    InputError
+        Wrong number of values, or a value outside its parameter's bounds.
+    ModelError
+        A parameter names an element the hand does not have.
+    """
+    if len(values) != len(space.parameters):
+        raise InputError(f"{space.source}: {len(space.parameters)} parameters "
+                         f"{[p.name for p in space.parameters]} but {len(values)} values")
+    coefficients: dict[tuple[str, str], float] = {}
+    stiffness: dict[str, float] = {}
+    for parameter, value in zip(space.parameters, values, strict=True):
+        span = 1e-9 * max(1.0, abs(parameter.low), abs(parameter.high))
+        if not (parameter.low - span <= value <= parameter.high + span):
+            raise InputError(f"{space.source}: parameter {parameter.name!r} = {value!r} is "
+                             f"outside [{parameter.low}, {parameter.high}]")
+        mjcf = parameter.mjcf_value(value)
+        for entry in parameter.entries:
+            if parameter.kind == "moment_arm":
+                coefficients[(entry[0], entry[1])] = -mjcf
+            else:
+                stiffness[entry[0]] = mjcf
+    return hand.with_parameters(tendon_coefficients=coefficients, stiffness=stiffness)

@@ -26,6 +26,7 @@ Actuators come from, in this order:
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import warnings
 from collections.abc import Mapping, Sequence
@@ -156,6 +157,7 @@ class Hand:
         self._xml = xml
         self._path: Path | None = None
         self._fingerprint: str | None = None
+        self._variant: tuple[Hand, _Edits] | None = None
         self._check_joints()
         self.base_body = self._find_base()
         self._base_id = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.base_body))
@@ -212,19 +214,89 @@ class Hand:
             raise ModelError(f"{source}: MuJoCo could not compile the hand: {err}") from err
         return cls(model, source=source, xml=xml)
 
-    def __reduce__(self) -> tuple[object, tuple[str, ...]]:
+    def __reduce__(self) -> tuple[object, tuple[object, ...]]:
+        if self._variant is not None:
+            base, edits = self._variant
+            return (_hand_variant, (base, edits))
         if self._xml is not None:
             return (_hand_from_xml, (self._xml, self.source))
         return (Hand.from_file, (str(self._path or self.source),))
 
     @property
     def fingerprint(self) -> str:
-        """sha256 of the MJCF text (or of the file's bytes): equal for equal hands."""
+        """sha256 of the MJCF text (or of the file's bytes): equal for equal hands.
+
+        A :meth:`with_parameters` variant hashes its base's fingerprint with its edits.
+        """
         if self._fingerprint is None:
-            data = (self._xml.encode() if self._xml is not None
-                    else Path(self._path or self.source).read_bytes())
+            if self._variant is not None:
+                base, edits = self._variant
+                data = (base.fingerprint + repr(edits)).encode()
+            else:
+                data = (self._xml.encode() if self._xml is not None
+                        else Path(self._path or self.source).read_bytes())
             self._fingerprint = hashlib.sha256(data).hexdigest()
         return self._fingerprint
+
+    def with_parameters(self, *, tendon_coefficients: Mapping[tuple[str, str], float]
+                        | None = None,
+                        stiffness: Mapping[str, float] | None = None) -> Hand:
+        """A design variant: the same hand with fixed-tendon coefficients and stiffnesses set.
+
+        Parameters
+        ----------
+        tendon_coefficients
+            (tendon, joint) → the fixed tendon's coefficient on that joint (``L = Σ c_j q_j``,
+            so a flexing moment arm r is ``c = −r`` [m]); the entry must exist in the MJCF.
+        stiffness
+            joint → stiffness [N·m/rad | N/m], ≥ 0.
+
+        The variant's geometry, names and everything else are this hand's; its
+        :meth:`make_spec` is this hand's MJCF (geometry for scenes), without the edits.
+
+        Raises
+        ------
+        ModelError
+            Unknown names, an entry that is not a fixed-tendon joint term, a bad value.
+        """
+        base = self._variant[0] if self._variant is not None else self
+        edits = _merge_edits(self._variant[1] if self._variant is not None else ((), ()),
+                             tendon_coefficients or {}, stiffness or {})
+        model = copy.deepcopy(base._model)
+        for (tendon, joint), value in edits[0]:
+            if not np.isfinite(value):
+                raise ModelError(f"coefficient of tendon {tendon!r} on joint {joint!r} must be "
+                                 f"finite, got {value!r}")
+            model.wrap_prm[self._fixed_wrap(tendon, joint)] = value
+        for joint, value in edits[1]:
+            if not (np.isfinite(value) and value >= 0):
+                raise ModelError(f"stiffness of joint {joint!r} must be ≥ 0, got {value!r}")
+            model.jnt_stiffness[self._joint_index(joint)] = value
+        variant = Hand(model, source=f"{base.source} (design variant)", xml=base._xml)
+        variant._path = base._path
+        variant._variant = (base, edits)
+        return variant
+
+    def _joint_index(self, joint: str) -> int:
+        if joint not in self.joint_names:
+            raise ModelError(f"unknown joint {joint!r}; {self.source} has joints "
+                             f"{format_choices(self.joint_names)}")
+        return self.joint_names.index(joint)
+
+    def _fixed_wrap(self, tendon: str, joint: str) -> int:
+        """Index into ``wrap_*`` of ``joint``'s term in fixed tendon ``tendon``."""
+        model = self._model
+        if tendon not in self.tendon_names:
+            raise ModelError(f"unknown tendon {tendon!r}; {self.source} has tendons "
+                             f"{format_choices(self.tendon_names)}")
+        t, j = self.tendon_names.index(tendon), self._joint_index(joint)
+        start, count = int(model.tendon_adr[t]), int(model.tendon_num[t])
+        for w in range(start, start + count):
+            if (int(model.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT)
+                    and int(model.wrap_objid[w]) == j):
+                return w
+        raise ModelError(f"{self.source}: tendon {tendon!r} is not a fixed tendon with a term "
+                         f"on joint {joint!r}")
 
     def make_spec(self) -> mujoco.MjSpec:
         """A fresh, editable ``MjSpec`` of this hand (for composing scenes)."""
@@ -556,6 +628,21 @@ def _text_data(model: mujoco.MjModel, index: int) -> str:
     size = int(model.text_size[index])
     raw = bytes(model.text_data[start:start + size])
     return raw.split(b"\x00", 1)[0].decode()
+
+
+_Edits = tuple[tuple[tuple[tuple[str, str], float], ...], tuple[tuple[str, float], ...]]
+
+
+def _merge_edits(edits: _Edits, coefficients: Mapping[tuple[str, str], float],
+                 stiffness: Mapping[str, float]) -> _Edits:
+    merged_coefficients = dict(edits[0]) | {(t, j): float(v) for (t, j), v in
+                                            coefficients.items()}
+    merged_stiffness = dict(edits[1]) | {j: float(v) for j, v in stiffness.items()}
+    return (tuple(sorted(merged_coefficients.items())), tuple(sorted(merged_stiffness.items())))
+
+
+def _hand_variant(base: Hand, edits: _Edits) -> Hand:
+    return base.with_parameters(tendon_coefficients=dict(edits[0]), stiffness=dict(edits[1]))
 
 
 def _hand_from_xml(xml: str, source: str) -> Hand:

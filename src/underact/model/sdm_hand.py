@@ -5,9 +5,13 @@ Dimensions used (documented choices; the SDM hand's published proportions, round
 * palm 140 mm × 140 mm × 20 mm; fingers on a 60 mm-radius circle at 45°, 135°, 225° and 315°,
   each flexing towards the palm's centre line (two opposed pairs);
 * proximal link 70 mm, distal link 45 mm, capsule radius 9 mm;
-* proximal joint range 0–90°, distal 0–90° (all joints flex with positive angles);
+* joint ranges −15° to 90° (all joints flex with positive angles);
+* spring rest angles (``springref``), the zero-force posture: proximal −15° (splayed outward, on
+  its opening limit), distal +30° (curled inward), so that the open hand's fingertips span about
+  130 mm — wider than the paper's objects — and an approaching finger presents its palmar side;
+  the SDM hand's fingers are pre-curved in the same way;
 * fixed tendons (pulley model): proximal moment arm 10 mm, distal = torque_ratio × 10 mm;
-  joint springs: proximal 0.05 N·m/rad, distal = stiffness_ratio × 0.05 N·m/rad, rest at 0;
+  joint springs: proximal 0.05 N·m/rad, distal = stiffness_ratio × 0.05 N·m/rad;
 * one actuator ``hand`` pulling the four finger tendons through a pulley tree with ratio ¼
   each (equal tension in every finger; a blocked finger does not stop the others).
 
@@ -24,13 +28,15 @@ import math
 from underact.exceptions import ModelError
 from underact.model.builtin import FingerSpec, planar_hand_xml
 
-__all__ = ["FINGER_NAMES", "PROXIMAL_ARM", "PROXIMAL_STIFFNESS", "sdm_hand_xml"]
+__all__ = ["FINGER_NAMES", "PROXIMAL_ARM", "PROXIMAL_STIFFNESS", "REST_ANGLES", "sdm_hand_xml"]
 
 FINGER_NAMES = ("f1", "f2", "f3", "f4")
 PROXIMAL_ARM = 0.010  # [m]
 PROXIMAL_STIFFNESS = 0.05  # [N·m/rad]
 _RADIUS = 0.060  # [m] finger bases on this circle
 _LINKS = (0.070, 0.045)  # [m]
+REST_ANGLES = (math.radians(-15.0), math.radians(30.0))  # [rad] proximal, distal springref
+JOINT_RANGE = (math.radians(-15.0), math.pi / 2)  # [rad] both joints
 
 
 def _finger(name: str, angle: float, torque_ratio: float, stiffness_ratio: float) -> FingerSpec:
@@ -42,7 +48,7 @@ def _finger(name: str, angle: float, torque_ratio: float, stiffness_ratio: float
     return FingerSpec(name=name, link_lengths=_LINKS,
                       moment_arms=(PROXIMAL_ARM, torque_ratio * PROXIMAL_ARM),
                       stiffness=(PROXIMAL_STIFFNESS, stiffness_ratio * PROXIMAL_STIFFNESS),
-                      joint_range=(0.0, math.pi / 2),
+                      spring_reference=REST_ANGLES, joint_range=JOINT_RANGE,
                       position=(_RADIUS * c, _RADIUS * s, -0.01),
                       xyaxes=(0.0, 0.0, -1.0, *y_axis), link_radius=0.009)
 

@@ -1,0 +1,579 @@
+"""Underactuated closing: a compliant tendon hand closing on a fixed object as tension rises.
+
+Method: quasistatic stepping of the actuator force
+--------------------------------------------------
+The actuator forces rise together, ``a(s) = s · a_max`` for a ramp parameter ``s`` from 0 to 1.
+Every joint is, at each instant, in one of three states:
+
+* **free**: it sits at the spring/tendon balance ``K_j (θ_j − θ_rest,j) = τ_j(θ, a)`` with
+  ``τ = −J_dᵀ δ`` and tendon tensions ``δ = R a`` (DESIGN.md's convention), clamped to its joint
+  range (a joint driven past a limit rests on it). With constant moment arms (fixed tendons, the
+  pulley model) this is the closed form ``θ = θ_rest + K⁻¹ Rᵀ δ``; with spatial tendons the
+  moment arms depend on θ and the balance is found by fixed-point iteration.
+* **blocked**: a body it moves (its own link or any link distal to it) touches the object; the
+  joint stops where it is, its load now carried by contact forces. Links distal to a touching link
+  keep flexing: their joints are still free (the passive adaptation of the paper, §3).
+* joints never un-block: the tension only rises, pressing a touching link further in.
+
+Why quasistatic stepping rather than MuJoCo dynamics run to rest: the paper's model is quasistatic
+(springs and tendons in balance, no inertia), stepping is deterministic to the bit (no
+integrator, no solver warm starts), costs one collision query per step, and places every touch
+exactly, by bisection on ``s``, within ``[0, touch_distance]`` of the surface — a link never sinks
+into the object (MuJoCo's distance is exact for primitives and convex parts).
+
+Steps are conservative advancement in ``s``: each moves every link by less than its distance to
+the object (MuJoCo's distance, or the detection margin when nothing is closer), bounded through
+the joints' rates dθ/ds and a lever bound per link and joint; a step moves at least ``min_move``
+(no creeping) and no joint by more than ``joint_step``, and one that ends in penetration is
+bisected back to the touch. Touches found within one step are one *contact event*.
+
+At every contact event, and at the end at full tension (``s = 1``), the equilibrium analysis
+(eq 7–8) runs with the contacts detected at that posture and the actuator forces ``a(s)`` given
+(:class:`~underact.analysis.actuation.GivenTension`); joints resting on a limit get their
+one-sided reaction as usual. Contacts present before any tension (the approach's first touch, at
+``s = 0``) load nothing and are not analysed on their own.
+
+Outcome
+-------
+``stable_throughout`` is True when the final verdict is ``stable`` and no contact event was
+``slip`` (the paper's "stable throughout their execution"). ``max_unbalanced`` is the largest
+residual object wrench norm ``sqrt(|f|² + |τ/ρ|²)`` [N] over all analyses.
+
+The closing force
+-----------------
+``a_max`` defaults to :func:`closing_force`: the smallest force that brings the unobstructed hand
+to its fully closed posture (every joint at its closing limit), so a finger that meets nothing
+ends closed and a finger that meets the object is loaded by the full force.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from underact.analysis.actuation import GivenTension
+from underact.analysis.autograsp import ancestor_joints
+from underact.analysis.equilibrium import analyze_grasp
+from underact.analysis.result import EquilibriumResult, Verdict
+from underact.exceptions import ModelError, ProblemDefinitionError
+from underact.model.annotations import HandAnnotations
+from underact.model.grasp import Grasp, GraspObject
+from underact.model.hand import Hand
+from underact.model.pose import Pose
+from underact.model.scene import DEFAULT_TOUCH_DISTANCE, DetectedContact, Scene
+from underact.typed import BoolArray, FloatArray
+
+__all__ = ["ClosingSnapshot", "ClosingTrace", "TendonClosing", "TendonClosingSettings",
+           "TendonMechanism", "close_underactuated", "closing_force", "closing_grasps",
+           "closing_outcome", "lever_bounds", "trace_closing"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TendonClosingSettings:
+    """Step sizes and tolerances of the underactuated closing.
+
+    Attributes
+    ----------
+    joint_step
+        [rad | m] > 0, largest joint increment of a free joint per step.
+    min_move
+        [m] > 0, smallest conservative-advancement move (no creeping near the surface).
+    touch_distance
+        [m] > 0, a link this close to the object touches it.
+    bisection_iterations
+        Halvings of a step allowed to place a touch within ``[0, touch_distance]``.
+    balance_tolerance
+        [rad | m] > 0, convergence of the fixed-point balance (spatial tendons only).
+    balance_iterations
+        Fixed-point iterations allowed before the balance is declared not converged.
+    friction_edges
+        Cone edges of the equilibrium analyses.
+    backend
+        QP backend of the analyses.
+    record_trajectory
+        Keep ``(s, θ)`` of every step.
+    """
+
+    joint_step: float = 0.1
+    min_move: float = 0.001
+    touch_distance: float = DEFAULT_TOUCH_DISTANCE
+    bisection_iterations: int = 30
+    balance_tolerance: float = 1e-10
+    balance_iterations: int = 100
+    friction_edges: int = 8
+    backend: str = "auto"
+    record_trajectory: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("joint_step", "min_move", "touch_distance", "balance_tolerance"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ProblemDefinitionError(f"closing setting {name} must be > 0, "
+                                             f"got {value!r}")
+
+
+class TendonMechanism:
+    """The spring/tendon balance of one hand design: where its free joints sit at a force.
+
+    Parameters
+    ----------
+    hand
+        The design (its MJCF stiffnesses, rest angles, tendons, actuators).
+    annotations
+        Its closing directions (default: read from the hand).
+
+    Raises
+    ------
+    ModelError
+        A joint without a spring (``stiffness`` ≤ 0) has no quasistatic posture.
+    """
+
+    def __init__(self, hand: Hand, annotations: HandAnnotations | None = None) -> None:
+        self.hand = hand
+        self.annotations = annotations or HandAnnotations.of(hand)
+        self.stiffness: FloatArray = np.asarray(hand.joint_stiffness, dtype=float)  # (nv,)
+        limp = [n for n, k in zip(hand.joint_names, self.stiffness, strict=True) if not k > 0]
+        if limp:
+            raise ModelError(f"{hand.source}: underactuated closing needs a spring on every "
+                             f"joint (stiffness > 0); joints without one: {limp}")
+        self.ranges: FloatArray = np.asarray(hand.joint_ranges, dtype=float)  # (nv, 2)
+        rest = np.asarray(hand.spring_reference, dtype=float)
+        self.rest: FloatArray = np.clip(rest, self.ranges[:, 0], self.ranges[:, 1])
+        model = hand.mj_model
+        self.constant_arms = bool(np.all(np.asarray(model.wrap_type)
+                                         == int(mujoco.mjtWrap.mjWRAP_JOINT)))
+        self._unit_torques: FloatArray | None = (
+            self._torques_per_force(self.rest) if self.constant_arms else None)
+
+    def _torques_per_force(self, q: FloatArray) -> FloatArray:
+        """(nv, n_actuator): joint torque per N of each actuator at posture q."""
+        kinematics = self.hand.compute_kinematics(
+            q, base_pose=Pose.identity(), contact_bodies=(), contact_points=np.zeros((0, 3)),
+            limit_tolerance=0.0)
+        torques: FloatArray = -kinematics.tendon_jacobian.T @ self.hand.actuation.tendon_ratio
+        return torques
+
+    def torques(self, q: FloatArray, forces: FloatArray) -> FloatArray:
+        """(nv,) [N·m | N]: tendon joint torques at posture q under actuator forces (n_act,)."""
+        unit = self._unit_torques if self._unit_torques is not None else \
+            self._torques_per_force(q)
+        result: FloatArray = unit @ forces
+        return result
+
+    def balance(self, forces: FloatArray, q: FloatArray, free: BoolArray, *,
+                settings: TendonClosingSettings) -> FloatArray:
+        """(nv,): q with its free joints moved to the spring/tendon balance under ``forces``."""
+        q = np.array(q, dtype=float)
+        for _ in range(settings.balance_iterations):
+            target = np.clip(self.rest + self.torques(q, forces) / self.stiffness,
+                             self.ranges[:, 0], self.ranges[:, 1])
+            moved = np.where(free, target, q)
+            if self.constant_arms or np.max(np.abs(moved - q), initial=0.0) <= \
+                    settings.balance_tolerance:
+                return moved
+            q = moved
+        raise ModelError(f"{self.hand.source}: the spring/tendon balance did not converge in "
+                         f"{settings.balance_iterations} iterations at forces {forces.tolist()} N")
+
+
+def closing_force(mechanism: TendonMechanism) -> float:
+    """[N]: smallest common actuator force closing the unobstructed hand fully.
+
+    For each joint with a closing tendon torque, the force at which its balance reaches the
+    closing limit (torques evaluated at the closed posture, exact for constant moment arms); the
+    largest of these. Every actuator pulls with this force.
+
+    Raises
+    ------
+    ModelError
+        No tendon closes any joint.
+    """
+    sign = mechanism.annotations.closing_sign
+    limit = np.where(sign > 0, mechanism.ranges[:, 1], mechanism.ranges[:, 0])
+    ones = np.ones(len(mechanism.hand.actuator_names))
+    torque = mechanism.torques(limit, ones) * sign
+    needed = sign * (limit - mechanism.rest) * mechanism.stiffness
+    closing = torque > 1e-12
+    if not closing.any():
+        raise ModelError(f"{mechanism.hand.source}: no tendon closes any joint")
+    return float(np.max(needed[closing] / torque[closing]))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ClosingSnapshot:
+    """The hand at one instant of the closing: a contact event, or the end.
+
+    Attributes
+    ----------
+    ramp
+        s in [0, 1]: the fraction of the closing force reached.
+    forces
+        (n_actuator,) [N], actuator forces at that instant.
+    joint_values
+        (nv,) [rad | m].
+    touched
+        Hand bodies that touched at this instant (empty at the end unless a touch happened
+        exactly there).
+    contacts
+        All hand–object contacts at that posture.
+    """
+
+    ramp: float
+    forces: FloatArray
+    joint_values: FloatArray
+    touched: tuple[str, ...]
+    contacts: tuple[DetectedContact, ...]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ClosingTrace:
+    """The geometry of one closing, before any equilibrium analysis.
+
+    The trace does not depend on the analyses (touching links stop whatever the forces), so the
+    analyses of many traces can run afterwards in one batch.
+
+    Attributes
+    ----------
+    base_pose
+        The palm pose (fixed during the closing).
+    events
+        Contact events in order.
+    final
+        The hand at full force.
+    trajectory
+        ``(s (n,), θ (n, nv))`` of every step when requested, else None.
+    steps
+        Collision queries made.
+    """
+
+    base_pose: Pose
+    events: tuple[ClosingSnapshot, ...]
+    final: ClosingSnapshot
+    trajectory: tuple[FloatArray, FloatArray] | None
+    steps: int
+
+    def snapshots_to_analyse(self) -> tuple[ClosingSnapshot, ...]:
+        """The events, then the final state when anything touches there."""
+        return self.events + ((self.final,) if self.final.contacts else ())
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TendonClosing:
+    """Outcome of one underactuated closing (module docstring).
+
+    Attributes
+    ----------
+    trace
+        The closing's geometry.
+    event_results
+        The analysis of each contact event, in order.
+    final
+        The analysis at full force; None when the hand ends touching nothing.
+    stable_throughout
+        Final verdict stable and no event ``slip``.
+    slipped
+        Some event's verdict was ``slip``.
+    max_unbalanced
+        [N], largest residual wrench norm over all analyses (0 when none ran).
+    """
+
+    trace: ClosingTrace
+    event_results: tuple[EquilibriumResult, ...]
+    final: EquilibriumResult | None
+    stable_throughout: bool
+    slipped: bool
+    max_unbalanced: float
+
+    @property
+    def verdict(self) -> Verdict | None:
+        """The final verdict; None when nothing touches at the end."""
+        return None if self.final is None else self.final.verdict
+
+    @property
+    def joint_values(self) -> FloatArray:
+        """(nv,) [rad | m], the final posture."""
+        return self.trace.final.joint_values
+
+    @property
+    def contacts(self) -> tuple[DetectedContact, ...]:
+        """Hand–object contacts at the end."""
+        return self.trace.final.contacts
+
+
+@dataclass(slots=True)
+class _State:
+    ramp: float
+    q: FloatArray
+    blocked: BoolArray
+
+
+def close_underactuated(scene: Scene, base_pose: Pose, mechanism: TendonMechanism, *,
+                        grasp_object: GraspObject, mu: float, force: float | None = None,
+                        settings: TendonClosingSettings | None = None,
+                        grasp_id: str = "closing") -> TendonClosing:
+    """Close the hand on the scene's object and analyse every contact event and the end.
+
+    Parameters
+    ----------
+    scene, base_pose, mechanism, force, settings
+        As :func:`trace_closing`.
+    grasp_object
+        Object centre of mass and ρ for the analyses.
+    mu
+        Friction coefficient of the contacts.
+    grasp_id
+        Prefix of the analysed grasps' ids.
+    """
+    settings = settings or TendonClosingSettings()
+    trace = trace_closing(scene, base_pose, mechanism, force=force, settings=settings)
+    grasps, actuations = closing_grasps(trace, mechanism.hand, grasp_object=grasp_object,
+                                        mu=mu, grasp_id=grasp_id)
+    results = [analyze_grasp(mechanism.hand, grasp, actuation=actuation,
+                             backend=settings.backend, friction_edges=settings.friction_edges)
+               for grasp, actuation in zip(grasps, actuations, strict=True)]
+    return closing_outcome(trace, results)
+
+
+def trace_closing(scene: Scene, base_pose: Pose, mechanism: TendonMechanism, *,
+                  force: float | None = None,
+                  settings: TendonClosingSettings | None = None) -> ClosingTrace:
+    """Ramp the force from 0 to ``force`` and record the contact events (module docstring).
+
+    Parameters
+    ----------
+    scene
+        Hand geometry and the fixed object (the mechanism's hand may be another design of the
+        same geometry: joint order and body names must match).
+    base_pose
+        Palm pose, e.g. the first touch of an approach.
+    mechanism
+        The design's spring/tendon balance.
+    force
+        [N] > 0, ``a_max`` for every actuator (default :func:`closing_force`).
+    settings
+        Step sizes.
+    """
+    settings = settings or TendonClosingSettings()
+    if scene.hand.joint_names != mechanism.hand.joint_names:
+        raise ModelError("the scene's hand and the closing mechanism have different joints")
+    a_max = closing_force(mechanism) if force is None else float(force)
+    if not (np.isfinite(a_max) and a_max > 0):
+        raise ProblemDefinitionError(f"closing force must be > 0 N, got {force!r}")
+    forces = np.full(len(mechanism.hand.actuator_names), a_max)
+    closer = _Closer(scene, base_pose, mechanism, forces, settings)
+    events: list[ClosingSnapshot] = []
+    state = _State(ramp=0.0, q=mechanism.rest.copy(),
+                   blocked=np.zeros(len(mechanism.rest), dtype=bool))
+    closer.place(state.q)
+    closer.block(state, closer.touching())
+    trajectory: list[tuple[float, FloatArray]] = [(0.0, state.q.copy())]
+    while state.ramp < 1.0:
+        touched = closer.step(state)
+        if settings.record_trajectory:
+            trajectory.append((state.ramp, state.q.copy()))
+        if touched.any():
+            closer.block(state, touched)
+            events.append(closer.snapshot(state, touched))
+    final = closer.snapshot(state, np.zeros(scene.model.nbody, dtype=bool))
+    path = None
+    if settings.record_trajectory:
+        path = (np.array([r for r, _ in trajectory]), np.array([q for _, q in trajectory]))
+    return ClosingTrace(base_pose=base_pose, events=tuple(events), final=final,
+                        trajectory=path, steps=closer.queries)
+
+
+def closing_grasps(trace: ClosingTrace, hand: Hand, *, grasp_object: GraspObject, mu: float,
+                   grasp_id: str) -> tuple[list[Grasp], list[GivenTension]]:
+    """The grasps and actuator forces to analyse for a trace (events, then the end)."""
+    grasps, actuations = [], []
+    snapshots = trace.snapshots_to_analyse()
+    for index, snapshot in enumerate(snapshots):
+        suffix = "final" if index == len(trace.events) else f"event{index}"
+        grasps.append(Grasp(
+            id=f"{grasp_id}_{suffix}",
+            joint_values=dict(zip(hand.joint_names, snapshot.joint_values.tolist(), strict=True)),
+            object=grasp_object, base_pose=trace.base_pose,
+            contacts=tuple(c.to_contact(mu) for c in snapshot.contacts)))
+        actuations.append(GivenTension(dict(zip(hand.actuator_names, snapshot.forces.tolist(),
+                                                strict=True))))
+    return grasps, actuations
+
+
+def closing_outcome(trace: ClosingTrace, results: Sequence[EquilibriumResult]) -> TendonClosing:
+    """Combine a trace with the analyses of :func:`closing_grasps`, in that order."""
+    expected = len(trace.snapshots_to_analyse())
+    if len(results) != expected:
+        raise ProblemDefinitionError(f"a closing with {expected} analysed instants got "
+                                     f"{len(results)} results")
+    event_results = tuple(results[:len(trace.events)])
+    final = results[len(trace.events)] if trace.final.contacts else None
+    slipped = any(r.verdict is Verdict.SLIP for r in event_results)
+    return TendonClosing(
+        trace=trace, event_results=event_results, final=final,
+        stable_throughout=bool(final is not None and final.verdict is Verdict.STABLE
+                               and not slipped),
+        slipped=slipped, max_unbalanced=float(max((r.residual_norm for r in results),
+                                                  default=0.0)))
+
+
+class _Closer:
+    """The stepping machinery of :func:`close_underactuated` for one closing.
+
+    Steps use conservative advancement: a point of body b moves at most
+    ``Σ_j |dθ_j/ds| L_bj`` per unit s, with ``L_bj`` a lever bound of body b about joint j
+    (:func:`lever_bounds`), so a step that moves every body by less than its gap to the object
+    (the detection margin when MuJoCo reports nothing closer) cannot penetrate. Steps move at
+    least ``min_move`` [m]; one that then penetrates is bisected back to the touch.
+    """
+
+    def __init__(self, scene: Scene, base_pose: Pose, mechanism: TendonMechanism,
+                 forces: FloatArray, settings: TendonClosingSettings) -> None:
+        self.scene, self.pose, self.mechanism = scene, base_pose, mechanism
+        self.forces, self.settings = forces, settings
+        self.ancestors, self.levers, self.hand_bodies = _scene_tables(scene)
+        self.distances = np.full(scene.model.nbody, np.inf)  # (nbody,) at the placed posture
+        self.queries = 0
+
+    def place(self, q: FloatArray) -> FloatArray:
+        self.scene.place(self.pose, q)
+        self.queries += 1
+        self.distances = self.scene.body_distances()
+        return self.distances
+
+    def snapshot(self, state: _State, touched: BoolArray) -> ClosingSnapshot:
+        scene = self.scene
+        self.place(state.q)
+        contacts = scene.detect_contacts(touch_distance=1.5 * self.settings.touch_distance)
+        return ClosingSnapshot(ramp=state.ramp, forces=state.ramp * self.forces,
+                               joint_values=state.q.copy(),
+                               touched=tuple(scene.body_names[b] for b in np.flatnonzero(touched)),
+                               contacts=tuple(contacts))
+
+    def posture(self, ramp: float, state: _State) -> FloatArray:
+        return self.mechanism.balance(ramp * self.forces, state.q, ~state.blocked,
+                                      settings=self.settings)
+
+    def block(self, state: _State, touched: BoolArray) -> None:
+        state.blocked |= self.ancestors[touched].any(axis=0)
+
+    def touching(self, moving: BoolArray | None = None) -> BoolArray:
+        """(nbody,) hand bodies within touch distance at the placed posture (moving only)."""
+        near: BoolArray = (self.distances <= self.settings.touch_distance) & self.hand_bodies
+        return near if moving is None else near & moving
+
+    def step(self, state: _State) -> BoolArray:
+        """Advance s by one step (or to a touch); returns the bodies that touched."""
+        none = np.zeros(self.scene.model.nbody, dtype=bool)
+        rate = self._rates(state)
+        if not rate.any():
+            state.ramp = 1.0  # nothing can move any more: the force rises with the posture fixed
+            return none
+        moving: BoolArray = self.ancestors[:, rate != 0.0].any(axis=1) & self.hand_bodies
+        next_ramp = min(1.0, state.ramp + self._safe_step(rate, moving))
+        target = self.posture(next_ramp, state)
+        gaps = self.place(target)[moving]
+        if float(np.min(gaps, initial=np.inf)) >= 0.0:
+            state.ramp, state.q = next_ramp, target
+            return self.touching(moving)
+        return self._bisect(state, next_ramp, moving)
+
+    def _rates(self, state: _State) -> FloatArray:
+        """(nv,) dθ/ds of the moving joints (free, not resting on the limit they are driven to).
+
+        Exact for constant moment arms.
+        """
+        mechanism = self.mechanism
+        rate = mechanism.torques(state.q, self.forces) / mechanism.stiffness
+        low, high = mechanism.ranges[:, 0], mechanism.ranges[:, 1]
+        still = state.blocked | ((rate > 0) & (state.q >= high)) | ((rate < 0) & (state.q <= low))
+        moving_rate: FloatArray = np.where(still, 0.0, rate)
+        return moving_rate
+
+    def _safe_step(self, rate: FloatArray, moving: BoolArray) -> float:
+        settings = self.settings
+        speed = self.levers[moving] @ np.abs(rate)  # [m per unit s], per moving body
+        gaps = self.distances[moving]
+        room = np.where(np.isfinite(gaps), gaps, self.scene.margin) - 0.5 * settings.touch_distance
+        room = np.maximum(room, settings.min_move)
+        with np.errstate(divide="ignore"):
+            step = float(np.min(room / speed, initial=np.inf))
+        return min(step, settings.joint_step / float(np.max(np.abs(rate))))
+
+    def _bisect(self, state: _State, high: float, moving: BoolArray) -> BoolArray:
+        """Place the first touch in (state.ramp, high) within [0, touch_distance]."""
+        low = state.ramp
+        touch = self.settings.touch_distance
+        for _ in range(self.settings.bisection_iterations):
+            middle = 0.5 * (low + high)
+            q = self.posture(middle, state)
+            gap = float(np.min(self.place(q)[moving], initial=np.inf))
+            if gap < 0.0:
+                high = middle
+            elif gap <= touch:
+                state.ramp, state.q = middle, q
+                return self.touching(moving)
+            else:
+                low = middle
+        # grazing: stop at the last posture without penetration; the penetrating bodies touch
+        grazing = (self.place(self.posture(high, state)) < 0.0) & moving
+        state.ramp, state.q = low, self.posture(low, state)
+        self.place(state.q)
+        return grazing | self.touching(moving)
+
+
+def _scene_tables(scene: Scene) -> tuple[BoolArray, FloatArray, BoolArray]:
+    """Per-scene tables, cached on the scene: ancestors, lever bounds, hand-body mask."""
+    cached = getattr(scene, "_closing_tables", None)
+    if cached is None:
+        object_bodies = np.unique(np.asarray(scene.model.geom_bodyid)[scene.object_geoms])
+        hand = ~np.isin(np.arange(scene.model.nbody), object_bodies)
+        hand[0] = False
+        cached = (ancestor_joints(scene), lever_bounds(scene), hand)
+        scene.__dict__["_closing_tables"] = cached
+    return cached
+
+
+def lever_bounds(scene: Scene) -> FloatArray:
+    """(nbody, nv) [m]: L_bj ≥ distance from joint j's axis to any point of body b's geoms.
+
+    The path from joint j's anchor through the anchors of the joints between j and b to b's
+    geoms is a chain of rigid segments, so its length bounds the lever at every posture. Slide
+    joints move every distal point by exactly their displacement: L = 1 [m/m] (and their
+    distal segments are then not rigid, so hands with slides get no bound through them: L = ∞
+    for hinges proximal to a slide).
+    """
+    model = scene.model
+    data = mujoco.MjData(model)
+    nv = len(scene.hand.joint_names)
+    data.qpos[:nv] = 0.0
+    mujoco.mj_kinematics(model, data)
+    anchors = np.asarray(data.xanchor)[:nv]
+    joint_body = np.asarray(model.jnt_bodyid)[:nv]
+    slide = np.asarray(model.jnt_type)[:nv] == int(mujoco.mjtJoint.mjJNT_SLIDE)
+    parent = np.asarray(model.body_parentid)
+    geom_body = np.asarray(model.geom_bodyid)
+    levers = np.zeros((model.nbody, nv))
+    for body in range(1, model.nbody):
+        chain: list[int] = []  # joints from the root down to body
+        b = body
+        while b > 0:
+            chain[:0] = [int(j) for j in np.flatnonzero(joint_body == b)]
+            b = int(parent[b])
+        if not chain:
+            continue
+        geoms = np.flatnonzero(geom_body == body)
+        tip = float(np.max(np.linalg.norm(np.asarray(data.geom_xpos)[geoms] - anchors[chain[-1]],
+                                          axis=1) + np.asarray(model.geom_rbound)[geoms],
+                           initial=0.0))
+        length = tip
+        for index in range(len(chain) - 1, -1, -1):
+            joint = chain[index]
+            if index < len(chain) - 1:
+                length += float(np.linalg.norm(anchors[chain[index + 1]] - anchors[joint]))
+            if slide[chain[index + 1:]].any():
+                length = np.inf
+            levers[body, joint] = 1.0 if slide[joint] else length
+    return levers

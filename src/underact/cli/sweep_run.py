@@ -1,0 +1,213 @@
+"""Bodies of ``underact sweep`` and ``underact search`` (imported lazily)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from underact.atomic import write_json_atomic, write_text_atomic
+from underact.cli.common import console, make_folder
+from underact.design.sweep import GridAxis, ObjectSpec, SweepSpec, SweepTask, parse_grid
+from underact.design.sweep_run import SweepScores
+from underact.exceptions import InputError
+from underact.model.objects import get_object
+
+__all__ = ["SweepOptions", "build_spec", "run_search_command", "run_sweep_command"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SweepOptions:
+    """Where and how a sweep runs."""
+
+    out: Path
+    workers: int
+    scheduler: str | None
+    local_cluster: bool
+    resume: bool
+    parquet: bool
+
+
+def build_spec(target: str, *, design: Path | None, grid: str | None, objects: str | None,
+               approaches: int, force: float | None, whole_space: bool = False) -> SweepSpec:
+    """The sweep spec of a command line (``sdm`` or HAND.xml with --design)."""
+    from underact.design.design_file import load_design
+    from underact.design.sweep_builtin import SDM_GRID, builtin_sweep, sdm_design_space
+    from underact.model.hand import Hand
+    from underact.model.household import PAPER_OBJECTS
+
+    names = tuple(n.strip() for n in objects.split(",") if n.strip()) if objects else None
+    if target == "sdm":
+        if design is not None:
+            raise InputError("--design is for HAND.xml targets; 'sdm' has its own design space")
+        text = grid or SDM_GRID
+        if whole_space:
+            text = _whole_space_grid(sdm_design_space())
+        return builtin_sweep("sdm", grid=text, approaches_per_object=approaches,
+                             objects=names or PAPER_OBJECTS, force=force)
+    if design is None:
+        raise InputError(f"{target}: a HAND.xml sweep needs --design DESIGN.toml")
+    if not names:
+        raise InputError(f"{target}: a HAND.xml sweep needs --objects (built-in names or mesh "
+                         "files, comma-separated)")
+    space = load_design(design)
+    if grid is None and not whole_space:
+        raise InputError("--grid is required for a HAND.xml sweep, e.g. "
+                         f"'{space.parameters[0].name}=START:STOP:STEP'")
+    axes: tuple[GridAxis, ...] = parse_grid(
+        _whole_space_grid(space) if whole_space else str(grid), space)
+    return SweepSpec(hand=Hand.from_file(target), space=space, grid=axes,
+                     objects=tuple(ObjectSpec.of(get_object(n), n) for n in names),
+                     approaches_per_object=approaches, force=force)
+
+
+def _whole_space_grid(space: Any) -> str:
+    return ",".join(f"{p.name}={p.low!r};{p.high!r}" for p in space.parameters)
+
+
+def _progress() -> Progress:
+    """Progress bar with ETA on stderr (hidden when stderr is not a terminal)."""
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
+                    transient=True, disable=not sys.stderr.isatty())
+
+
+def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
+    """Run (or resume) the sweep into OUT and write its summary, tables and figure."""
+    from underact.design.executors import describe_executor, open_executor
+    from underact.design.sweep_run import open_sweep_store, run_sweep, score_sweep, spec_pool
+
+    out = options.out
+    make_folder(out)
+    err = Console(stderr=True)
+    pool = spec_pool(spec)
+    store_path = out / "results.sqlite"
+    with open_sweep_store(spec, store_path, resume=options.resume) as store, \
+            open_executor(workers=options.workers, scheduler=options.scheduler,
+                          local_cluster=options.local_cluster) as executor, _progress() as bar:
+        where = describe_executor(executor)
+        total = len(spec.designs) * pool.size
+        err.print(f"sweep: {len(spec.designs)} designs × {pool.size} approaches = {total} "
+                  f"evaluations on {where}", highlight=False)
+        job = bar.add_task("closing + analysis", total=total)
+        run = run_sweep(spec, store, executor=executor, pool=pool,
+                        max_in_flight=max(4, 4 * options.workers),
+                        progress=lambda done, _: bar.update(job, completed=done))
+        scores = score_sweep(spec, store, pool)
+        rows = store.export_csv(out / "results.csv")
+        if options.parquet:
+            store.export_parquet(out / "results.parquet")
+    _write_summary(out, spec, scores, run, where, rows)
+    _print_scores(scores, run)
+    err.print(f"wrote {out}/results.sqlite, results.csv, scores.csv, summary.json, fig3.png",
+              highlight=False)
+    return 0
+
+
+def _write_summary(out: Path, spec: SweepSpec, scores: SweepScores, run: Any, where: str,
+                   rows: int) -> None:
+    from underact.report.figures import plot_design_contours
+
+    summary = {"inputs": spec.inputs(), "scores": scores.to_dict(),
+               "run": {"evaluations": run.evaluations, "computed_now": run.computed,
+                       "seconds_now": round(run.seconds, 3),
+                       "evaluations_per_s": round(run.rate, 2) if run.computed else None,
+                       "executor": where, "rows": rows}}
+    write_json_atomic(out / "summary.json", summary)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow([*scores.names, *(f"stable_{o}" for o in scores.objects), "average"])
+    for i, point in enumerate(scores.designs):
+        writer.writerow([*point.tolist(), *scores.stable[i].tolist(),
+                         f"{scores.average[i]:.6g}"])
+    write_text_atomic(out / "scores.csv", buffer.getvalue())
+    if len(scores.names) == 2 and all(len(a.values) > 1 for a in spec.grid):
+        x, y = spec.grid
+        shape = (len(x.values), len(y.values))
+        maps = {name: scores.normalised[:, k].reshape(shape).T
+                for k, name in enumerate(scores.objects)}
+        maps["average"] = scores.average.reshape(shape).T
+        best = scores.designs[scores.optimum]
+        plot_design_contours(x.name, np.array(x.values), y.name, np.array(y.values), maps,
+                             out / "fig3.png", optimum=(float(best[0]), float(best[1])),
+                             title="Stable grasps per design (normalised per object)")
+
+
+def _print_scores(scores: SweepScores, run: Any) -> None:
+    table = Table(title="Best designs (average of per-object normalised stable counts)")
+    for name in (*scores.names, *scores.objects, "average"):
+        table.add_column(name, justify="right")
+    for i in np.argsort(-scores.average, kind="stable")[:5]:
+        table.add_row(*(f"{v:g}" for v in scores.designs[i]),
+                      *(str(v) for v in scores.stable[i]), f"{scores.average[i]:.3f}")
+    out = console()
+    out.print(table)
+    best = ", ".join(f"{k} = {v:g}" for k, v in scores.best.items())
+    rate = f" ({run.rate:.0f} evaluations/s)" if run.computed else ""
+    out.print(f"optimum: {best}; {run.computed} evaluations computed in "
+              f"{run.seconds:.1f} s{rate}", highlight=False)
+    if scores.errors.sum():
+        out.print(f"[yellow]{int(scores.errors.sum())} evaluations could not be analysed "
+                  "(verdict 'error' in results.csv)[/yellow]")
+
+
+def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
+                       evaluations: int, seed: int) -> int:
+    """Continuous search (underact.design.search) with the sweep's evaluation as objective."""
+    from underact.design.executors import open_executor, stream_results
+    from underact.design.search import SearchSpace, search
+    from underact.design.sweep import evaluate_task, row_is_stable
+    from underact.design.sweep_run import spec_pool
+
+    out = options.out
+    make_folder(out)
+    err = Console(stderr=True)
+    pool = spec_pool(spec)
+    parameters = {p.name: p for p in spec.space.parameters}
+    names = tuple(a.name for a in spec.grid)
+    space = SearchSpace(names, np.array([parameters[n].low for n in names]),
+                        np.array([parameters[n].high for n in names]))
+    start = time.perf_counter()
+    with open_executor(workers=options.workers, scheduler=options.scheduler,
+                       local_cluster=options.local_cluster) as executor:
+        counter = [0]
+
+        def objective(designs: np.ndarray) -> np.ndarray:
+            stable = np.zeros((len(designs), len(pool.objects)))
+            tasks = [SweepTask(spec, counter[0] + i, tuple(float(v) for v in d), obj,
+                               tuple(range(len(pool.approaches[obj]))))
+                     for i, d in enumerate(designs) for obj in range(len(pool.objects))]
+            for task, rows in stream_results(executor, evaluate_task, tasks,
+                                             max_in_flight=max(4, 4 * options.workers)):
+                stable[task.design - counter[0], task.obj] = sum(
+                    row_is_stable(r, spec) for r in rows)
+            counter[0] += len(designs)
+            counts = np.array([len(a) for a in pool.approaches], dtype=float)
+            scores: np.ndarray = (stable / counts).mean(axis=1)
+            err.print(f"  {counter[0]} designs evaluated, best so far "
+                      f"{max(scores.max(), 0):.3f}", highlight=False)
+            return scores
+
+        result = search(objective, space, method=method, seed=seed,  # type: ignore[arg-type]
+                        max_evaluations=evaluations)
+    write_json_atomic(out / "search.json", {"inputs": spec.inputs(), "result": result.to_dict(),
+                                            "seconds": round(time.perf_counter() - start, 3)})
+    console().print(result.summary(), highlight=False)
+    err.print(f"wrote {out}/search.json", highlight=False)
+    return 0

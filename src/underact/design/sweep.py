@@ -1,0 +1,447 @@
+"""Numerical design search: every design of a grid × every approach of a pool (paper §4.1).
+
+For each design (a point of the grid over design-file parameters) and each approach pose, the hand
+(that design) moves in along the approach at its zero-force posture until it touches, then closes
+underactuated as the tendon force rises (:mod:`underact.analysis.closing`), with the equilibrium
+analysis at every contact event and at full force. One evaluation = one (design, approach) pair =
+one row in the results store.
+
+The approach's first touch does not depend on the design (design-file parameters change moment
+arms and stiffnesses, not geometry or rest angles), so each worker computes it once per approach
+and reuses it for every design.
+
+Score (the paper's Fig 3): for each object, the number of approaches *stable throughout* per
+design, divided by that object's largest count over the designs (so each object's map spans
+0–1); the average over objects is the overall score, and the optimum is its maximiser (the first
+in grid order on ties).
+
+Work is split into tasks of one design × one object × a block of approaches; a task carries only
+the small :class:`SweepSpec` and indices, and workers rebuild hands, scenes and approaches from
+them (cached per process).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from underact.analysis.approach import Approach, sample_approaches
+from underact.analysis.autograsp import ClosingSettings, approach_until_contact, hand_reach
+from underact.analysis.closing import (
+    TendonClosingSettings,
+    TendonMechanism,
+    close_underactuated,
+    closing_force,
+)
+from underact.design.design_file import DesignSpace
+from underact.design.linear_design import design_variant
+from underact.exceptions import InputError, SolverError
+from underact.model.annotations import HandAnnotations
+from underact.model.grasp import GraspObject
+from underact.model.hand import Hand
+from underact.model.objects import MeshObject, Unit, get_object
+from underact.model.pose import Pose
+from underact.model.scene import Scene
+from underact.typed import FloatArray
+
+__all__ = ["ApproachPool", "GridAxis", "ObjectSpec", "SweepSpec", "SweepTask", "approach_pool",
+           "design_grid", "evaluate_task", "parse_grid", "result_columns", "row_is_stable",
+           "sweep_tasks"]
+
+_CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
+_SCENE_MARGIN = 0.02  # [m] detection margin of closing scenes: longer safe steps when far
+
+
+@dataclass(frozen=True, slots=True)
+class GridAxis:
+    """One design parameter's grid values (in the parameter's own unit)."""
+
+    name: str
+    values: tuple[float, ...]
+
+
+_RANGE = re.compile(r"^\s*([A-Za-z_][\w.-]*)\s*=\s*([^,=]+?)\s*$")
+
+
+def parse_grid(text: str, space: DesignSpace) -> tuple[GridAxis, ...]:
+    """Parse ``"name=start:stop:step,name=v1;v2;v3"`` into grid axes (stop inclusive).
+
+    Raises
+    ------
+    InputError
+        Malformed text, a name that is not a parameter of the design space, a non-positive step,
+        or a value outside the parameter's bounds (the message names the parameter).
+    """
+    parameters = {p.name: p for p in space.parameters}
+    axes = []
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        match = _RANGE.match(item)
+        if match is None:
+            raise InputError(f"--grid: cannot read {item!r}; write NAME=START:STOP:STEP or "
+                             "NAME=V1;V2;...")
+        name, body = match.groups()
+        if name not in parameters:
+            raise InputError(f"--grid: {name!r} is not a parameter of {space.source}; "
+                             f"parameters: {sorted(parameters)}")
+        values = _grid_values(name, body)
+        low, high = parameters[name].low, parameters[name].high
+        outside = [v for v in values if not low - 1e-12 <= v <= high + 1e-12]
+        if outside:
+            raise InputError(f"--grid: {name} values {outside} are outside its bounds "
+                             f"[{low}, {high}] in {space.source}")
+        axes.append(GridAxis(name, values))
+    names = [a.name for a in axes]
+    if not axes or len(set(names)) != len(names):
+        raise InputError(f"--grid: give each parameter once, at least one; got {names}")
+    return tuple(axes)
+
+
+def _grid_values(name: str, body: str) -> tuple[float, ...]:
+    try:
+        if ":" in body:
+            start, stop, step = (float(x) for x in body.split(":"))
+            if not (math.isfinite(start) and math.isfinite(stop) and step > 0
+                    and stop >= start):
+                raise ValueError
+            count = int(math.floor((stop - start) / step + 1e-9)) + 1
+            return tuple(round(start + i * step, 12) for i in range(count))
+        values = tuple(float(x) for x in body.split(";"))
+    except ValueError:
+        raise InputError(f"--grid: {name}={body!r}: need START:STOP:STEP with STEP > 0 and "
+                         "STOP ≥ START, or values separated by ';'") from None
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"--grid: {name} values must be finite, got {values}")
+    return values
+
+
+def design_grid(axes: Sequence[GridAxis]) -> FloatArray:
+    """(n_designs, n_axes) float: the grid points, the last axis varying fastest."""
+    return np.array(list(itertools.product(*(a.values for a in axes))), dtype=float)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ObjectSpec:
+    """How a worker rebuilds an object: a built-in name or a mesh file (with its unit)."""
+
+    source: str
+    sha256: str
+    unit: Unit = "m"
+    mu: float | None = None
+
+    @classmethod
+    def of(cls, obj: MeshObject, source: str) -> ObjectSpec:
+        """The spec of a loaded object (``source``: the name or path it was loaded from)."""
+        return cls(source=source, sha256=obj.sha256, unit=obj.unit, mu=obj.mu)
+
+    def load(self) -> MeshObject:
+        """The object (see :func:`underact.model.objects.get_object`).
+
+        Raises
+        ------
+        InputError
+            The mesh changed since the sweep started (its sha256 differs).
+        """
+        obj = get_object(self.source, unit=self.unit, mu=self.mu)
+        if obj.sha256 != self.sha256:
+            raise InputError(f"{self.source}: the mesh changed since the sweep started "
+                             f"(sha256 {obj.sha256[:12]}…, expected {self.sha256[:12]}…)")
+        return obj
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SweepSpec:
+    """Everything a sweep's evaluation depends on (hashed into the store's run hash).
+
+    Attributes
+    ----------
+    hand
+        The base hand (parameters not on the grid keep its MJCF values).
+    space
+        The design space the grid's names come from.
+    grid
+        The grid axes.
+    objects
+        The pool's objects.
+    approaches_per_object
+        Approach poses per object (an even subset of the face grid, :func:`approach_pool`).
+    rolls
+        Roll angles per face-grid point.
+    force
+        [N], closing force of every design (default: :func:`closing_force` of the base hand).
+    closing
+        Closing step sizes and analysis options.
+    """
+
+    hand: Hand
+    space: DesignSpace
+    grid: tuple[GridAxis, ...]
+    objects: tuple[ObjectSpec, ...]
+    approaches_per_object: int = 400
+    rolls: int = 2
+    force: float | None = None
+    closing: TendonClosingSettings = field(default_factory=TendonClosingSettings)
+
+    def __post_init__(self) -> None:
+        if self.approaches_per_object < 1:
+            raise InputError(f"approaches per object must be ≥ 1, got "
+                             f"{self.approaches_per_object}")
+        names = [o.source for o in self.objects]
+        if not names or len(set(names)) != len(names):
+            raise InputError(f"sweep objects must be unique and at least one, got {names}")
+
+    @property
+    def designs(self) -> FloatArray:
+        """(n_designs, n_axes) grid points."""
+        return design_grid(self.grid)
+
+    def closing_force(self) -> float:
+        """[N]: the force every design closes with."""
+        return self.force if self.force is not None else closing_force(
+            TendonMechanism(self.hand))
+
+    def inputs(self) -> dict[str, Any]:
+        """The inputs as plain JSON (hashed by the store; compared on resume)."""
+        return {**self.pool_inputs(), "grid": {a.name: list(a.values) for a in self.grid}}
+
+    def pool_inputs(self) -> dict[str, Any]:
+        """The inputs that fix hand, approaches and closing, not the designs (worker caches)."""
+        return {
+            "hand": {"source": self.hand.source, "fingerprint": self.hand.fingerprint},
+            "design_space": {"source": self.space.source,
+                             "parameters": [{"name": p.name, "kind": p.kind,
+                                             "entries": [list(e) for e in p.entries],
+                                             "min": p.low, "max": p.high, "scale": p.scale}
+                                            for p in self.space.parameters]},
+            "objects": [{"source": o.source, "sha256": o.sha256, "unit": o.unit, "mu": o.mu}
+                        for o in self.objects],
+            "approaches_per_object": self.approaches_per_object,
+            "rolls": self.rolls,
+            "force": self.closing_force(),
+            "closing": {name: getattr(self.closing, name) for name in (
+                "joint_step", "min_move", "touch_distance", "bisection_iterations",
+                "balance_tolerance", "balance_iterations", "friction_edges", "backend")},
+            "scene_margin": _SCENE_MARGIN,
+        }
+
+
+# ---------------------------------------------------------------------------- approaches
+@dataclass(frozen=True, slots=True)
+class ApproachPool:
+    """The approaches of every object, in object order; a grasp index runs over all of them."""
+
+    objects: tuple[str, ...]
+    approaches: tuple[tuple[Approach, ...], ...]
+
+    @property
+    def offsets(self) -> tuple[int, ...]:
+        """First grasp index of each object, then the total."""
+        return tuple(itertools.accumulate((len(a) for a in self.approaches), initial=0))
+
+    @property
+    def size(self) -> int:
+        """Total number of approaches."""
+        return self.offsets[-1]
+
+
+def approach_pool(hand: Hand, objects: Sequence[MeshObject], *, per_object: int,
+                  rolls: int) -> ApproachPool:
+    """``per_object`` approaches per object, evenly chosen from the finest face grid needed.
+
+    The face-grid spacing is the largest (to 0.1 mm) that gives at least ``per_object``
+    approaches; from those, ``per_object`` are taken at evenly spaced indices.
+    """
+    annotations = HandAnnotations.of(hand)
+    chosen = []
+    for obj in objects:
+        approaches = _enough_approaches(obj, annotations, per_object, rolls)
+        indices = np.unique(np.round(np.linspace(0, len(approaches) - 1, per_object)).astype(int))
+        chosen.append(tuple(approaches[i] for i in indices))
+    return ApproachPool(tuple(o.name for o in objects), tuple(chosen))
+
+
+def _enough_approaches(obj: MeshObject, annotations: HandAnnotations, count: int,
+                       rolls: int) -> list[Approach]:
+    def sample(spacing_mm: int) -> list[Approach]:
+        return sample_approaches(obj.bounds, annotations, spacing=spacing_mm * 1e-4, rolls=rolls)
+
+    size_mm = int(np.ceil(np.max(obj.bounds[1] - obj.bounds[0]) * 1e4)) + 1  # [0.1 mm]
+    low, high = 1, size_mm  # sample(low) is the densest we allow; find the largest spacing
+    if len(sample(high)) >= count:
+        return sample(high)
+    while high - low > 1:
+        middle = (low + high) // 2
+        if len(sample(middle)) >= count:
+            low = middle
+        else:
+            high = middle
+    return sample(low)
+
+
+# ---------------------------------------------------------------------------- evaluation
+RESULT_FIELDS = (("object", "text"), ("approach", "text"), ("verdict", "text"),
+                 ("stable_throughout", "integer"), ("slipped", "integer"),
+                 ("events", "integer"), ("contacts", "integer"),
+                 ("max_unbalanced", "real"), ("final_residual", "real"), ("force", "real"),
+                 ("error", "text"))
+
+
+def row_is_stable(row: Sequence[Any], spec: SweepSpec) -> bool:
+    """The ``stable_throughout`` value of a row of :func:`evaluate_task`."""
+    return bool(row[2 + len(spec.grid) + 3])
+
+
+def result_columns(spec: SweepSpec) -> tuple[tuple[str, str], ...]:
+    """(name, kind) of the value columns: the design's parameter values, then the outcome.
+
+    ``verdict`` is ``stable | unbalanced | slip | indeterminate`` (the final analysis),
+    ``missed`` (the approach touched nothing), ``open`` (nothing touches at the end) or
+    ``error`` (an analysis could not be answered: the ``error`` column says why).
+    ``max_unbalanced`` and ``final_residual`` are residual wrench norms [N]; ``force`` [N].
+    """
+    return tuple((a.name, "real") for a in spec.grid) + RESULT_FIELDS
+
+
+@dataclass(frozen=True, slots=True)
+class SweepTask:
+    """One design × one object × a block of that object's approaches (indices in the object).
+
+    ``design`` is the row key; ``values`` the design's parameter values (grid-axis order).
+    """
+
+    spec: SweepSpec
+    design: int
+    values: tuple[float, ...]
+    obj: int
+    approaches: tuple[int, ...]
+
+
+def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None = None,
+                block: int = 50) -> Iterator[SweepTask]:
+    """The tasks still to run (``done``: (n_designs, n_grasps) bool of stored rows).
+
+    Object-major, then design, so a worker keeps one scene and its approaches hot.
+    """
+    offsets = pool.offsets
+    designs = spec.designs
+    for obj in range(len(pool.objects)):
+        count = len(pool.approaches[obj])
+        for design in range(len(designs)):
+            todo = np.arange(count)
+            if done is not None:
+                todo = todo[~done[design, offsets[obj]:offsets[obj] + count]]
+            for first in range(0, todo.size, block):
+                yield SweepTask(spec, design, tuple(float(v) for v in designs[design]), obj,
+                                tuple(int(i) for i in todo[first:first + block]))
+
+
+@dataclass
+class _WorkerCache:
+    """Per-process state rebuilt from a spec (a worker serves one sweep at a time)."""
+
+    key: str
+    pool: ApproachPool
+    objects: list[MeshObject]
+    scenes: dict[int, tuple[Scene, float]] = field(default_factory=dict)
+    touches: dict[tuple[int, int], Pose | None] = field(default_factory=dict)
+    designs: dict[tuple[float, ...], TendonMechanism] = field(default_factory=dict)
+
+
+_CACHE: list[_WorkerCache] = []
+
+
+def _cache(spec: SweepSpec) -> _WorkerCache:
+    from underact.design.store import canonical_json
+
+    key = canonical_json(spec.pool_inputs())
+    if not _CACHE or _CACHE[0].key != key:
+        objects = [o.load() for o in spec.objects]
+        pool = approach_pool(spec.hand, objects, per_object=spec.approaches_per_object,
+                             rolls=spec.rolls)
+        _CACHE[:] = [_WorkerCache(key, pool, objects)]
+    return _CACHE[0]
+
+
+def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
+    """Run one task; returns its store rows ``(design, grasp, *values)``."""
+    spec = task.spec
+    cache = _cache(spec)
+    scene, reach = _scene(cache, spec, task.obj)
+    mechanism = _mechanism(cache, spec, task.values)
+    obj = cache.objects[task.obj]
+    grasp_object = GraspObject(name=obj.name, center_of_mass=obj.center_of_mass,
+                               rho=obj.characteristic_length)
+    offset = cache.pool.offsets[task.obj]
+    force = spec.closing_force()
+    rows = []
+    for index in task.approaches:
+        approach = cache.pool.approaches[task.obj][index]
+        touch = _first_touch(cache, scene, reach, mechanism, obj, (task.obj, index), approach,
+                             spec.closing.touch_distance)
+        outcome = _evaluate(scene, touch, mechanism, grasp_object, obj.mu, force, spec,
+                            f"{obj.name}_{approach.id}_d{task.design}")
+        rows.append((task.design, offset + index, *task.values, obj.name, approach.id,
+                     *outcome))
+    return rows
+
+
+def _evaluate(scene: Scene, touch: Pose | None, mechanism: TendonMechanism,
+              grasp_object: GraspObject, mu: float, force: float, spec: SweepSpec,
+              grasp_id: str) -> tuple[Any, ...]:
+    if touch is None:
+        return ("missed", 0, 0, 0, 0, 0.0, None, force, None)
+    try:
+        closing = close_underactuated(scene, touch, mechanism, grasp_object=grasp_object, mu=mu,
+                                      force=force, settings=spec.closing, grasp_id=grasp_id)
+    except SolverError as err:
+        return ("error", 0, 0, 0, 0, None, None, force, str(err))
+    final = closing.final
+    return (str(closing.verdict) if final is not None else "open",
+            int(closing.stable_throughout), int(closing.slipped), len(closing.event_results),
+            len(closing.contacts), closing.max_unbalanced,
+            None if final is None else final.residual_norm, force, None)
+
+
+def _scene(cache: _WorkerCache, spec: SweepSpec, obj: int) -> tuple[Scene, float]:
+    if obj not in cache.scenes:
+        mesh = cache.objects[obj]
+        scene = Scene(spec.hand, mesh.collision_parts(), object_name=mesh.name,
+                      margin=_SCENE_MARGIN)
+        cache.scenes[obj] = (scene, hand_reach(scene, HandAnnotations.of(spec.hand)))
+    return cache.scenes[obj]
+
+
+def _mechanism(cache: _WorkerCache, spec: SweepSpec,
+               design: tuple[float, ...]) -> TendonMechanism:
+    if design not in cache.designs:
+        if len(cache.designs) > 64:
+            cache.designs.clear()
+        values = dict(zip((a.name for a in spec.grid), design, strict=True))
+        cache.designs[design] = TendonMechanism(_grid_variant(spec.hand, spec.space, values))
+    return cache.designs[design]
+
+
+def _grid_variant(hand: Hand, space: DesignSpace, values: Mapping[str, float]) -> Hand:
+    """``hand`` with the grid's parameters set (the others keep the MJCF values)."""
+    gridded = DesignSpace(parameters=tuple(p for p in space.parameters if p.name in values),
+                          equalities=(), tendon_force=space.tendon_force, source=space.source)
+    return design_variant(hand, gridded, [values[p.name] for p in gridded.parameters])
+
+
+def _first_touch(cache: _WorkerCache, scene: Scene, reach: float, mechanism: TendonMechanism,
+                 obj: MeshObject, key: tuple[int, int], approach: Approach,
+                 touch_distance: float) -> Pose | None:
+    """The approach's first touch at the zero-force posture (design-independent, cached)."""
+    if key not in cache.touches:
+        standoff = reach + _CLEARANCE
+        depth = float(np.max(obj.bounds[1] - obj.bounds[0]))
+        cache.touches[key] = approach_until_contact(
+            scene, approach.start_pose(standoff), approach.direction, mechanism.rest,
+            max_travel=standoff + depth + reach,
+            settings=ClosingSettings(touch_distance=touch_distance))
+    return cache.touches[key]

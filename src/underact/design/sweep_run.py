@@ -1,0 +1,198 @@
+"""Running a sweep into its results store, resuming it, and scoring it (paper Fig 3).
+
+:func:`run_sweep` opens (or resumes) the SQLite store, submits only the (design, approach) pairs
+not stored yet, and writes each task's rows as it completes, so the driver holds no results in
+memory and an interrupted run — Ctrl-C or SIGKILL at any point — resumes with exactly the rows of
+an uninterrupted one (rows are keyed by (design, grasp) and inserted once). :func:`score_sweep`
+then reads the store in batches.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from underact.design.executors import stream_results
+from underact.design.store import Column, SweepStore, inputs_hash
+from underact.design.sweep import (
+    ApproachPool,
+    SweepSpec,
+    approach_pool,
+    evaluate_task,
+    result_columns,
+    sweep_tasks,
+)
+from underact.typed import FloatArray, IntArray
+
+__all__ = ["SweepRun", "SweepScores", "open_sweep_store", "run_sweep", "score_sweep"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SweepRun:
+    """What one call of :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    evaluations
+        Evaluations of the whole sweep (designs × approaches).
+    computed
+        Evaluations computed by this call (the rest were already stored).
+    seconds
+        Wall time of this call.
+    """
+
+    evaluations: int
+    computed: int
+    seconds: float
+
+    @property
+    def rate(self) -> float:
+        """Evaluations per second computed by this call."""
+        return self.computed / self.seconds if self.seconds > 0 else float("nan")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SweepScores:
+    """Stable-grasp counts per design and object, normalised as in the paper's Fig 3.
+
+    Attributes
+    ----------
+    names
+        Grid parameter names.
+    designs
+        (n_designs, n_axes) grid points.
+    objects
+        Object names.
+    stable
+        (n_designs, n_objects) int: approaches stable throughout.
+    missed, errors
+        (n_designs, n_objects) int: approaches that touched nothing; evaluations whose analysis
+        could not be answered.
+    normalised
+        (n_designs, n_objects): stable / the object's largest count (0 where an object has no
+        stable grasp under any design).
+    average
+        (n_designs,): mean of ``normalised`` over objects.
+    optimum
+        Index of the best design (largest average; the first in grid order on ties).
+    """
+
+    names: tuple[str, ...]
+    designs: FloatArray
+    objects: tuple[str, ...]
+    stable: IntArray
+    missed: IntArray
+    errors: IntArray
+    normalised: FloatArray
+    average: FloatArray
+    optimum: int
+
+    @property
+    def best(self) -> dict[str, float]:
+        """The optimum's parameter values."""
+        return dict(zip(self.names, self.designs[self.optimum].tolist(), strict=True))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON (``summary.json``)."""
+        return {"parameters": list(self.names), "objects": list(self.objects),
+                "optimum": {"index": self.optimum, **self.best,
+                            "average": float(self.average[self.optimum])},
+                "designs": [{**dict(zip(self.names, d.tolist(), strict=True)),
+                             "average": float(self.average[i]),
+                             "stable": dict(zip(self.objects, self.stable[i].tolist(),
+                                                strict=True))}
+                            for i, d in enumerate(self.designs)],
+                "missed": int(self.missed.sum()), "errors": int(self.errors.sum())}
+
+
+def open_sweep_store(spec: SweepSpec, path: Path, *, resume: bool) -> SweepStore:
+    """The store of ``spec`` at ``path`` (new, or resumed when the inputs match)."""
+    inputs = spec.inputs()
+    columns = [Column(name, kind) for name, kind in result_columns(spec)]  # type: ignore[arg-type]
+    return SweepStore.open(path, run_hash=inputs_hash(inputs), inputs=inputs, columns=columns,
+                           resume=resume)
+
+
+def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
+              pool: ApproachPool | None = None, block: int = 50, max_in_flight: int = 8,
+              progress: Callable[[int, int], None] | None = None) -> SweepRun:
+    """Compute every evaluation of ``spec`` not yet in ``store`` (module docstring).
+
+    Parameters
+    ----------
+    executor
+        Runs the tasks (:func:`underact.design.executors.open_executor`).
+    pool
+        The approaches (default: :func:`approach_pool` of the spec's objects).
+    block
+        Approaches per task.
+    max_in_flight
+        Tasks submitted at once (memory stays flat).
+    progress
+        ``progress(done, total)`` in evaluations, after every task and once at the start.
+    """
+    start = time.perf_counter()
+    pool = pool or spec_pool(spec)
+    n_designs = len(spec.designs)
+    total = n_designs * pool.size
+    done = store.done_mask(n_designs, pool.size)
+    finished = int(done.sum())
+    if progress is not None:
+        progress(finished, total)
+    computed = 0
+    tasks = sweep_tasks(spec, pool, done=done, block=block)
+    del done
+    for _, rows in stream_results(executor, evaluate_task, tasks, max_in_flight=max_in_flight):
+        store.write(rows)
+        computed += len(rows)
+        if progress is not None:
+            progress(finished + computed, total)
+    return SweepRun(evaluations=total, computed=computed, seconds=time.perf_counter() - start)
+
+
+def spec_pool(spec: SweepSpec) -> ApproachPool:
+    """The spec's approach pool, built in this process."""
+    return approach_pool(spec.hand, [o.load() for o in spec.objects],
+                         per_object=spec.approaches_per_object, rolls=spec.rolls)
+
+
+def score_sweep(spec: SweepSpec, store: SweepStore, pool: ApproachPool) -> SweepScores:
+    """Counts and Fig-3 scores from the store (module docstring of :mod:`sweep`).
+
+    Raises
+    ------
+    InputError
+        The store lacks evaluations (run or resume the sweep first).
+    """
+    from underact.exceptions import InputError
+
+    designs = spec.designs
+    shape = (len(designs), len(pool.objects))
+    stable, missed, errors = (np.zeros(shape, dtype=np.int64) for _ in range(3))
+    seen = 0
+    names = store.column_names
+    at = {name: names.index(name) for name in ("design", "grasp", "verdict",
+                                               "stable_throughout")}
+    object_of = np.repeat(np.arange(len(pool.objects)), np.diff(pool.offsets))
+    for row in store.iter_rows():
+        design, obj = int(row[at["design"]]), int(object_of[int(row[at["grasp"]])])
+        seen += 1
+        stable[design, obj] += int(row[at["stable_throughout"]])
+        verdict = row[at["verdict"]]
+        missed[design, obj] += verdict == "missed"
+        errors[design, obj] += verdict == "error"
+    if seen != shape[0] * pool.size:
+        raise InputError(f"the store holds {seen} of {shape[0] * pool.size} evaluations; "
+                         "run the sweep (or --resume it) to completion first")
+    best = stable.max(axis=0)
+    normalised = np.divide(stable, best, out=np.zeros(shape), where=best > 0)
+    average = normalised.mean(axis=1)
+    return SweepScores(names=tuple(a.name for a in spec.grid), designs=designs,
+                       objects=pool.objects, stable=stable, missed=missed, errors=errors,
+                       normalised=normalised, average=average, optimum=int(np.argmax(average)))
