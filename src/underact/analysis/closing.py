@@ -56,7 +56,7 @@ import numpy as np
 
 from underact.analysis.actuation import GivenTension
 from underact.analysis.autograsp import ancestor_joints
-from underact.analysis.equilibrium import analyze_grasp
+from underact.analysis.equilibrium import analyze_grasp, analyze_grasps
 from underact.analysis.result import EquilibriumResult, Verdict
 from underact.exceptions import ModelError, ProblemDefinitionError
 from underact.model.annotations import HandAnnotations
@@ -67,8 +67,8 @@ from underact.model.scene import DEFAULT_TOUCH_DISTANCE, DetectedContact, Scene
 from underact.typed import BoolArray, FloatArray
 
 __all__ = ["ClosingSnapshot", "ClosingTrace", "TendonClosing", "TendonClosingSettings",
-           "TendonMechanism", "close_underactuated", "closing_force", "closing_grasps",
-           "closing_outcome", "lever_bounds", "trace_closing"]
+           "TendonMechanism", "analyse_traces", "close_underactuated", "closing_force",
+           "closing_grasps", "closing_outcome", "lever_bounds", "trace_closing"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -97,7 +97,7 @@ class TendonClosingSettings:
         Keep ``(s, θ)`` of every step.
     """
 
-    joint_step: float = 0.1
+    joint_step: float = 0.5
     min_move: float = 0.001
     touch_distance: float = DEFAULT_TOUCH_DISTANCE
     bisection_iterations: int = 30
@@ -277,7 +277,8 @@ class TendonClosing:
     slipped
         Some event's verdict was ``slip``.
     max_unbalanced
-        [N], largest residual wrench norm over all analyses (0 when none ran).
+        [N], largest residual wrench norm over the analyses that have one (``slip`` and
+        ``indeterminate`` have none); 0 when there is none.
     """
 
     trace: ClosingTrace
@@ -385,6 +386,42 @@ def trace_closing(scene: Scene, base_pose: Pose, mechanism: TendonMechanism, *,
                         trajectory=path, steps=closer.queries)
 
 
+def analyse_traces(hand: Hand, traces: Sequence[ClosingTrace], *, grasp_object: GraspObject,
+                   mu: float, grasp_ids: Sequence[str],
+                   settings: TendonClosingSettings | None = None) -> list[TendonClosing]:
+    """Analyse many traces of one hand on one object, batching instants of equal force.
+
+    Every trace's final instant is at the same closing force, so those analyses run as one
+    batch (:func:`~underact.analysis.equilibrium.analyze_grasps`); an analysis that cannot be
+    answered is recorded as ``indeterminate`` (never raised), its report saying why.
+    """
+    settings = settings or TendonClosingSettings()
+    grasps: list[Grasp] = []
+    actuations: list[GivenTension] = []
+    for trace, grasp_id in zip(traces, grasp_ids, strict=True):
+        more_grasps, more_actuations = closing_grasps(trace, hand, grasp_object=grasp_object,
+                                                      mu=mu, grasp_id=grasp_id)
+        grasps += more_grasps
+        actuations += more_actuations
+    groups: dict[tuple[float, ...], list[int]] = {}
+    for index, actuation in enumerate(actuations):
+        groups.setdefault(tuple(actuation.forces.values()), []).append(index)
+    results: list[EquilibriumResult | None] = [None] * len(grasps)
+    for members in groups.values():
+        batch = analyze_grasps(hand, [grasps[i] for i in members],
+                               actuation=actuations[members[0]], backend=settings.backend,
+                               friction_edges=settings.friction_edges, on_failure="record")
+        for index, result in zip(members, batch, strict=True):
+            results[index] = result
+    outcomes, first = [], 0
+    for trace in traces:
+        count = len(trace.snapshots_to_analyse())
+        own = [r for r in results[first:first + count] if r is not None]
+        outcomes.append(closing_outcome(trace, own))
+        first += count
+    return outcomes
+
+
 def closing_grasps(trace: ClosingTrace, hand: Hand, *, grasp_object: GraspObject, mu: float,
                    grasp_id: str) -> tuple[list[Grasp], list[GivenTension]]:
     """The grasps and actuator forces to analyse for a trace (events, then the end)."""
@@ -415,8 +452,9 @@ def closing_outcome(trace: ClosingTrace, results: Sequence[EquilibriumResult]) -
         trace=trace, event_results=event_results, final=final,
         stable_throughout=bool(final is not None and final.verdict is Verdict.STABLE
                                and not slipped),
-        slipped=slipped, max_unbalanced=float(max((r.residual_norm for r in results),
-                                                  default=0.0)))
+        slipped=slipped,
+        max_unbalanced=float(max((r.residual_norm for r in results
+                                  if np.isfinite(r.residual_norm)), default=0.0)))
 
 
 class _Closer:
@@ -436,6 +474,11 @@ class _Closer:
         self.ancestors, self.levers, self.hand_bodies = _scene_tables(scene)
         self.distances = np.full(scene.model.nbody, np.inf)  # (nbody,) at the placed posture
         self.queries = 0
+        self.low, self.high = mechanism.ranges[:, 0].copy(), mechanism.ranges[:, 1].copy()
+        # constant moment arms: the balance is θ = clamp(θ_rest + s Δ), Δ = K⁻¹ τ(a_max)
+        self.deflection: FloatArray | None = (
+            mechanism.torques(mechanism.rest, forces) / mechanism.stiffness
+            if mechanism.constant_arms else None)
 
     def place(self, q: FloatArray) -> FloatArray:
         self.scene.place(self.pose, q)
@@ -453,6 +496,11 @@ class _Closer:
                                contacts=tuple(contacts))
 
     def posture(self, ramp: float, state: _State) -> FloatArray:
+        if self.deflection is not None:
+            free = np.minimum(np.maximum(self.mechanism.rest + ramp * self.deflection, self.low),
+                              self.high)
+            moved: FloatArray = np.where(state.blocked, state.q, free)
+            return moved
         return self.mechanism.balance(ramp * self.forces, state.q, ~state.blocked,
                                       settings=self.settings)
 
@@ -486,9 +534,10 @@ class _Closer:
         Exact for constant moment arms.
         """
         mechanism = self.mechanism
-        rate = mechanism.torques(state.q, self.forces) / mechanism.stiffness
-        low, high = mechanism.ranges[:, 0], mechanism.ranges[:, 1]
-        still = state.blocked | ((rate > 0) & (state.q >= high)) | ((rate < 0) & (state.q <= low))
+        rate = (self.deflection if self.deflection is not None
+                else mechanism.torques(state.q, self.forces) / mechanism.stiffness)
+        still = (state.blocked | ((rate > 0) & (state.q >= self.high))
+                 | ((rate < 0) & (state.q <= self.low)))
         moving_rate: FloatArray = np.where(still, 0.0, rate)
         return moving_rate
 

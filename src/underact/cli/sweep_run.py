@@ -90,7 +90,7 @@ def _progress() -> Progress:
 
 def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     """Run (or resume) the sweep into OUT and write its summary, tables and figure."""
-    from underact.design.executors import describe_executor, open_executor
+    from underact.design.executors import describe_executor, executor_slots, open_executor
     from underact.design.sweep_run import open_sweep_store, run_sweep, score_sweep, spec_pool
 
     out = options.out
@@ -107,7 +107,7 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
                   f"evaluations on {where}", highlight=False)
         job = bar.add_task("closing + analysis", total=total)
         run = run_sweep(spec, store, executor=executor, pool=pool,
-                        max_in_flight=max(4, 4 * options.workers),
+                        max_in_flight=4 * executor_slots(executor),
                         progress=lambda done, _: bar.update(job, completed=done))
         scores = score_sweep(spec, store, pool)
         rows = store.export_csv(out / "results.csv")
@@ -170,7 +170,7 @@ def _print_scores(scores: SweepScores, run: Any) -> None:
 def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
                        evaluations: int, seed: int) -> int:
     """Continuous search (underact.design.search) with the sweep's evaluation as objective."""
-    from underact.design.executors import open_executor, stream_results
+    from underact.design.executors import executor_slots, open_executor, stream_results
     from underact.design.search import SearchSpace, search
     from underact.design.sweep import evaluate_task, row_is_stable
     from underact.design.sweep_run import spec_pool
@@ -194,7 +194,7 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
                                tuple(range(len(pool.approaches[obj]))))
                      for i, d in enumerate(designs) for obj in range(len(pool.objects))]
             for task, rows in stream_results(executor, evaluate_task, tasks,
-                                             max_in_flight=max(4, 4 * options.workers)):
+                                             max_in_flight=4 * executor_slots(executor)):
                 stable[task.design - counter[0], task.obj] = sum(
                     row_is_stable(r, spec) for r in rows)
             counter[0] += len(designs)

@@ -28,7 +28,8 @@ from typing import Any, ParamSpec, TypeVar
 
 from underact.exceptions import InputError, MissingDependency
 
-__all__ = ["SerialExecutor", "describe_executor", "open_executor", "stream_results"]
+__all__ = ["SerialExecutor", "describe_executor", "executor_slots", "open_executor",
+           "stream_results"]
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -281,6 +282,16 @@ def describe_executor(executor: Executor) -> str:
         workers = _count(len(client.nthreads()), "worker", "workers")
         return f"dask {where}{client.scheduler.address} ({workers})"
     return type(executor).__name__
+
+
+def executor_slots(executor: Executor) -> int:
+    """How many tasks the executor runs at once (1 when it cannot tell)."""
+    if isinstance(executor, ProcessPoolExecutor | ThreadPoolExecutor):
+        return max(1, int(getattr(executor, "_max_workers", 1)))
+    client = getattr(executor, "_client", None)
+    if client is not None and type(executor).__name__ == "ClientExecutor":
+        return max(1, sum(client.nthreads().values()))
+    return 1
 
 
 def _count(count: int, one: str, many: str) -> str:

@@ -34,14 +34,17 @@ import numpy as np
 from underact.analysis.approach import Approach, sample_approaches
 from underact.analysis.autograsp import ClosingSettings, approach_until_contact, hand_reach
 from underact.analysis.closing import (
+    TendonClosing,
     TendonClosingSettings,
     TendonMechanism,
-    close_underactuated,
+    analyse_traces,
     closing_force,
+    trace_closing,
 )
+from underact.analysis.result import Verdict
 from underact.design.design_file import DesignSpace
 from underact.design.linear_design import design_variant
-from underact.exceptions import InputError, SolverError
+from underact.exceptions import InputError
 from underact.model.annotations import HandAnnotations
 from underact.model.grasp import GraspObject
 from underact.model.hand import Hand
@@ -55,7 +58,8 @@ __all__ = ["ApproachPool", "GridAxis", "ObjectSpec", "SweepSpec", "SweepTask", "
            "sweep_tasks"]
 
 _CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
-_SCENE_MARGIN = 0.02  # [m] detection margin of closing scenes: longer safe steps when far
+_MAX_AXIS_VALUES = 10_000  # per grid axis: a mistyped step must not exhaust memory
+_SCENE_MARGIN = 0.04  # [m] detection margin of closing scenes: longer safe steps when far
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,7 +80,8 @@ def parse_grid(text: str, space: DesignSpace) -> tuple[GridAxis, ...]:
     ------
     InputError
         Malformed text, a name that is not a parameter of the design space, a non-positive step,
-        or a value outside the parameter's bounds (the message names the parameter).
+        more than 10 000 values on an axis, values not strictly increasing, or a value outside
+        the parameter's bounds (the message names the parameter).
     """
     parameters = {p.name: p for p in space.parameters}
     axes = []
@@ -107,16 +112,20 @@ def _grid_values(name: str, body: str) -> tuple[float, ...]:
         if ":" in body:
             start, stop, step = (float(x) for x in body.split(":"))
             if not (math.isfinite(start) and math.isfinite(stop) and step > 0
-                    and stop >= start):
+                    and stop >= start and (stop - start) / step < _MAX_AXIS_VALUES):
                 raise ValueError
             count = int(math.floor((stop - start) / step + 1e-9)) + 1
             return tuple(round(start + i * step, 12) for i in range(count))
         values = tuple(float(x) for x in body.split(";"))
     except ValueError:
-        raise InputError(f"--grid: {name}={body!r}: need START:STOP:STEP with STEP > 0 and "
-                         "STOP ≥ START, or values separated by ';'") from None
+        raise InputError(f"--grid: {name}={body!r}: need START:STOP:STEP with STEP > 0, "
+                         f"STOP ≥ START and at most {_MAX_AXIS_VALUES} values, or values "
+                         "separated by ';'") from None
     if not all(math.isfinite(v) for v in values):
         raise InputError(f"--grid: {name} values must be finite, got {values}")
+    if any(b <= a for a, b in itertools.pairwise(values)):  # fig3 needs increasing axes
+        raise InputError(f"--grid: {name} values must be strictly increasing (no repeats), "
+                         f"got {values}")
     return values
 
 
@@ -176,6 +185,8 @@ class SweepSpec:
         [N], closing force of every design (default: :func:`closing_force` of the base hand).
     closing
         Closing step sizes and analysis options.
+    block
+        Approaches per task (:func:`sweep_tasks`).
     """
 
     hand: Hand
@@ -186,8 +197,11 @@ class SweepSpec:
     rolls: int = 2
     force: float | None = None
     closing: TendonClosingSettings = field(default_factory=TendonClosingSettings)
+    block: int = 50
 
     def __post_init__(self) -> None:
+        if self.block < 1:
+            raise InputError(f"block must be ≥ 1 approach, got {self.block}")
         if self.approaches_per_object < 1:
             raise InputError(f"approaches per object must be ≥ 1, got "
                              f"{self.approaches_per_object}")
@@ -227,6 +241,7 @@ class SweepSpec:
                 "joint_step", "min_move", "touch_distance", "bisection_iterations",
                 "balance_tolerance", "balance_iterations", "friction_edges", "backend")},
             "scene_margin": _SCENE_MARGIN,
+            "block": self.block,
         }
 
 
@@ -320,24 +335,34 @@ class SweepTask:
     obj: int
     approaches: tuple[int, ...]
 
+    def __repr__(self) -> str:
+        span = f"{self.approaches[0]}–{self.approaches[-1]}" if self.approaches else "none"
+        return (f"SweepTask(design={self.design} {self.values}, object={self.obj}, "
+                f"approaches {span})")
 
-def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None = None,
-                block: int = 50) -> Iterator[SweepTask]:
+
+def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *,
+                done: np.ndarray | None = None) -> Iterator[SweepTask]:
     """The tasks still to run (``done``: (n_designs, n_grasps) bool of stored rows).
 
-    Object-major, then design, so a worker keeps one scene and its approaches hot.
+    Tasks are the fixed blocks of ``spec.block`` consecutive approaches of one object, object-
+    major then design (a worker keeps one scene and its approaches hot). A block runs whole or
+    not at all — the analyses of a block are batched, so its composition is part of the result
+    (to the last bit) — and is skipped when every row of it is stored; a run writes each block in
+    one transaction, so a resumed run recomputes nothing that was stored.
     """
     offsets = pool.offsets
     designs = spec.designs
     for obj in range(len(pool.objects)):
         count = len(pool.approaches[obj])
         for design in range(len(designs)):
-            todo = np.arange(count)
-            if done is not None:
-                todo = todo[~done[design, offsets[obj]:offsets[obj] + count]]
-            for first in range(0, todo.size, block):
+            for first in range(0, count, spec.block):
+                last = min(first + spec.block, count)
+                start = offsets[obj]
+                if done is not None and done[design, start + first:start + last].all():
+                    continue
                 yield SweepTask(spec, design, tuple(float(v) for v in designs[design]), obj,
-                                tuple(int(i) for i in todo[first:first + block]))
+                                tuple(range(first, last)))
 
 
 @dataclass
@@ -349,7 +374,8 @@ class _WorkerCache:
     objects: list[MeshObject]
     scenes: dict[int, tuple[Scene, float]] = field(default_factory=dict)
     touches: dict[tuple[int, int], Pose | None] = field(default_factory=dict)
-    designs: dict[tuple[float, ...], TendonMechanism] = field(default_factory=dict)
+    designs: dict[tuple[tuple[str, ...], tuple[float, ...]], TendonMechanism] = field(
+        default_factory=dict)  # keyed by the grid's names too: sweeps share a cache
 
 
 _CACHE: list[_WorkerCache] = []
@@ -378,33 +404,38 @@ def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
                                rho=obj.characteristic_length)
     offset = cache.pool.offsets[task.obj]
     force = spec.closing_force()
-    rows = []
-    for index in task.approaches:
-        approach = cache.pool.approaches[task.obj][index]
-        touch = _first_touch(cache, scene, reach, mechanism, obj, (task.obj, index), approach,
-                             spec.closing.touch_distance)
-        outcome = _evaluate(scene, touch, mechanism, grasp_object, obj.mu, force, spec,
-                            f"{obj.name}_{approach.id}_d{task.design}")
-        rows.append((task.design, offset + index, *task.values, obj.name, approach.id,
-                     *outcome))
-    return rows
+    approaches = [cache.pool.approaches[task.obj][i] for i in task.approaches]
+    touches = [_first_touch(cache, scene, reach, mechanism, obj, (task.obj, i), approach,
+                            spec.closing.touch_distance)
+               for i, approach in zip(task.approaches, approaches, strict=True)]
+    traced = [(k, trace_closing(scene, touch, mechanism, force=force, settings=spec.closing))
+              for k, touch in enumerate(touches) if touch is not None]
+    closings = analyse_traces(mechanism.hand, [t for _, t in traced], grasp_object=grasp_object,
+                              mu=obj.mu, settings=spec.closing,
+                              grasp_ids=[f"{obj.name}_{approaches[k].id}_d{task.design}"
+                                         for k, _ in traced])
+    outcomes: list[tuple[Any, ...]] = [("missed", 0, 0, 0, 0, 0.0, None, force, None)] * len(
+        touches)
+    for (k, _), closing in zip(traced, closings, strict=True):
+        outcomes[k] = _outcome(closing, force)
+    return [(task.design, offset + i, *task.values, obj.name, approach.id, *outcome)
+            for i, approach, outcome in zip(task.approaches, approaches, outcomes, strict=True)]
 
 
-def _evaluate(scene: Scene, touch: Pose | None, mechanism: TendonMechanism,
-              grasp_object: GraspObject, mu: float, force: float, spec: SweepSpec,
-              grasp_id: str) -> tuple[Any, ...]:
-    if touch is None:
-        return ("missed", 0, 0, 0, 0, 0.0, None, force, None)
-    try:
-        closing = close_underactuated(scene, touch, mechanism, grasp_object=grasp_object, mu=mu,
-                                      force=force, settings=spec.closing, grasp_id=grasp_id)
-    except SolverError as err:
-        return ("error", 0, 0, 0, 0, None, None, force, str(err))
+def _outcome(closing: TendonClosing, force: float) -> tuple[Any, ...]:
+    """The row values of one closing (see :func:`result_columns`)."""
     final = closing.final
-    return (str(closing.verdict) if final is not None else "open",
-            int(closing.stable_throughout), int(closing.slipped), len(closing.event_results),
-            len(closing.contacts), closing.max_unbalanced,
-            None if final is None else final.residual_norm, force, None)
+    failed = [r for r in (*closing.event_results, *((final,) if final else ()))
+              if r.verdict is Verdict.INDETERMINATE]
+    error = None
+    if failed:
+        report = failed[0].solver
+        error = (f"{failed[0].grasp_id}: backend {report.backend!r} gave no answer "
+                 f"({report.status.value}) {report.message}".rstrip())
+    verdict = "error" if failed else (str(closing.verdict) if final is not None else "open")
+    return (verdict, int(closing.stable_throughout), int(closing.slipped),
+            len(closing.event_results), len(closing.contacts), closing.max_unbalanced,
+            None if final is None else final.residual_norm, force, error)
 
 
 def _scene(cache: _WorkerCache, spec: SweepSpec, obj: int) -> tuple[Scene, float]:
@@ -418,12 +449,14 @@ def _scene(cache: _WorkerCache, spec: SweepSpec, obj: int) -> tuple[Scene, float
 
 def _mechanism(cache: _WorkerCache, spec: SweepSpec,
                design: tuple[float, ...]) -> TendonMechanism:
-    if design not in cache.designs:
+    names = tuple(a.name for a in spec.grid)
+    if (names, design) not in cache.designs:
         if len(cache.designs) > 64:
             cache.designs.clear()
-        values = dict(zip((a.name for a in spec.grid), design, strict=True))
-        cache.designs[design] = TendonMechanism(_grid_variant(spec.hand, spec.space, values))
-    return cache.designs[design]
+        values = dict(zip(names, design, strict=True))
+        cache.designs[names, design] = TendonMechanism(
+            _grid_variant(spec.hand, spec.space, values))
+    return cache.designs[names, design]
 
 
 def _grid_variant(hand: Hand, space: DesignSpace, values: Mapping[str, float]) -> Hand:

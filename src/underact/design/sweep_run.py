@@ -120,7 +120,7 @@ def open_sweep_store(spec: SweepSpec, path: Path, *, resume: bool) -> SweepStore
 
 
 def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
-              pool: ApproachPool | None = None, block: int = 50, max_in_flight: int = 8,
+              pool: ApproachPool | None = None, max_in_flight: int = 8,
               progress: Callable[[int, int], None] | None = None) -> SweepRun:
     """Compute every evaluation of ``spec`` not yet in ``store`` (module docstring).
 
@@ -130,8 +130,6 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
         Runs the tasks (:func:`underact.design.executors.open_executor`).
     pool
         The approaches (default: :func:`approach_pool` of the spec's objects).
-    block
-        Approaches per task.
     max_in_flight
         Tasks submitted at once (memory stays flat).
     progress
@@ -146,7 +144,7 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     if progress is not None:
         progress(finished, total)
     computed = 0
-    tasks = sweep_tasks(spec, pool, done=done, block=block)
+    tasks = sweep_tasks(spec, pool, done=done)
     del done
     for _, rows in stream_results(executor, evaluate_task, tasks, max_in_flight=max_in_flight):
         store.write(rows)

@@ -1,0 +1,103 @@
+"""Design-sweep throughput: underactuated closing + analysis evaluations per second.
+
+Runs the built-in SDM study (``underact.design.sweep_builtin``) on a subset — ``--designs`` grid
+points × ``--approaches`` per object on the paper's five objects — through ``run_sweep`` into a
+throw-away store, on 1 worker (in this process) and on 2 local worker processes, and prints
+evaluations/s against the paper's 20 000 evaluations per object in 15 minutes (≈ 22 /s) and the
+1 → 2 worker scaling.
+
+Each executor first runs a warm-up sweep of one design (workers import underact, load the objects
+and compute every approach's first touch, which all designs share); the timed sweep then runs
+the other designs on the same, warm workers. Both times are printed.
+
+    .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches = 2 000
+    .venv/bin/python bench/sweep.py --quick          # 4 designs × 50 approaches
+    .venv/bin/python bench/sweep.py --designs 20 --approaches 100 --workers 1 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+PAPER_RATE = 20_000 / (15 * 60)  # evaluations per second in the paper (one object, 15 min)
+
+
+def _grid(designs: int) -> str:
+    """The first ``designs`` points of the paper's grid, torque ratio fastest-varying last."""
+    from underact.design.sweep import design_grid, parse_grid
+    from underact.design.sweep_builtin import SDM_GRID, sdm_design_space
+
+    axes = parse_grid(SDM_GRID, sdm_design_space())
+    points = design_grid(axes)
+    step = max(1, len(points) // designs)
+    chosen = points[::step][:designs]
+    names = [a.name for a in axes]
+    return ",".join(f"{n}={';'.join(sorted({f'{v:g}' for v in chosen[:, i]}))}"
+                    for i, n in enumerate(names))
+
+
+def _measure(workers: int, designs: int, approaches: int, folder: Path) -> dict[str, float]:
+    from underact.design.executors import open_executor
+    from underact.design.sweep_builtin import builtin_sweep
+    from underact.design.sweep_run import open_sweep_store, run_sweep, spec_pool
+
+    warm_spec = builtin_sweep("sdm", grid="torque_ratio=1.0,stiffness_ratio=1.0",
+                              approaches_per_object=approaches)
+    spec = builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches)
+    pool = spec_pool(spec)
+    start = time.perf_counter()
+    with open_executor(workers=workers) as executor:
+        with open_sweep_store(warm_spec, folder / f"warm{workers}.sqlite",
+                              resume=False) as store:
+            warm = run_sweep(warm_spec, store, executor=executor, pool=pool,
+                             max_in_flight=4 * workers)
+        with open_sweep_store(spec, folder / f"timed{workers}.sqlite", resume=False) as store:
+            timed = run_sweep(spec, store, executor=executor, pool=pool,
+                              max_in_flight=4 * workers)
+    total = time.perf_counter() - start
+    return {"workers": workers, "evaluations": timed.computed, "seconds": timed.seconds,
+            "rate": timed.rate, "warmup_seconds": warm.seconds,
+            "total_rate": (timed.computed + warm.computed) / total}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--designs", type=int, default=10)
+    parser.add_argument("--approaches", type=int, default=200, help="per object")
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    if args.quick:
+        args.designs, args.approaches = 4, 50
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"Python {platform.python_version()}")
+    print(f"SDM study subset: {args.designs} designs × {args.approaches} approaches × 5 objects")
+    results = []
+    with tempfile.TemporaryDirectory() as folder:
+        for workers in args.workers:
+            row = _measure(workers, args.designs, args.approaches, Path(folder))
+            results.append(row)
+            print(f"{workers} worker(s): {row['evaluations']} evaluations in "
+                  f"{row['seconds']:.1f} s = {row['rate']:.0f} /s "
+                  f"(×{row['rate'] / PAPER_RATE:.0f} the paper's {PAPER_RATE:.0f} /s); warm-up "
+                  f"{row['warmup_seconds']:.1f} s, {row['total_rate']:.0f} /s including it")
+    if len(results) > 1:
+        base = results[0]["rate"]
+        for row in results[1:]:
+            print(f"scaling {results[0]['workers']} → {row['workers']} workers: "
+                  f"×{row['rate'] / base:.2f}")
+    print("targets (issue 5): ≥ 2 000 evaluations/s on 2 cores (≥ 100× the paper), "
+          "≥ 1.8× from one to two workers")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
