@@ -13,6 +13,7 @@ the other designs on the same, warm workers. Both times are printed.
     .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches = 2 000
     .venv/bin/python bench/sweep.py --quick          # 4 designs × 50 approaches
     .venv/bin/python bench/sweep.py --designs 20 --approaches 100 --workers 1 2
+    .venv/bin/python bench/sweep.py --memory 1000000  # driver peak RSS for 10^6 (stub) rows
 """
 
 from __future__ import annotations
@@ -29,17 +30,12 @@ PAPER_RATE = 20_000 / (15 * 60)  # evaluations per second in the paper (one obje
 
 
 def _grid(designs: int) -> str:
-    """The first ``designs`` points of the paper's grid, torque ratio fastest-varying last."""
-    from underact.design.sweep import design_grid, parse_grid
-    from underact.design.sweep_builtin import SDM_GRID, sdm_design_space
-
-    axes = parse_grid(SDM_GRID, sdm_design_space())
-    points = design_grid(axes)
-    step = max(1, len(points) // designs)
-    chosen = points[::step][:designs]
-    names = [a.name for a in axes]
-    return ",".join(f"{n}={';'.join(sorted({f'{v:g}' for v in chosen[:, i]}))}"
-                    for i, n in enumerate(names))
+    """A product sub-grid of the paper's with about ``designs`` points."""
+    torque = [0.2, 0.4, 0.6, 0.8, 1.0][:max(1, min(5, designs))]
+    count = max(1, designs // len(torque))
+    stiffness = [round(0.1 + 0.9 * i / max(count - 1, 1), 1) for i in range(count)]
+    return (f"torque_ratio={';'.join(map(str, torque))},"
+            f"stiffness_ratio={';'.join(map(str, sorted(set(stiffness))))}")
 
 
 def _measure(workers: int, designs: int, approaches: int, folder: Path) -> dict[str, float]:
@@ -66,6 +62,45 @@ def _measure(workers: int, designs: int, approaches: int, folder: Path) -> dict[
             "total_rate": (timed.computed + warm.computed) / total}
 
 
+def _stub_rows(task: object) -> list[tuple[object, ...]]:
+    """Rows shaped like evaluate_task's, without closing anything (driver memory only)."""
+    from underact.design.sweep import SweepTask
+
+    assert isinstance(task, SweepTask)
+    offset = sum(len(a) for a in _POOL[0].approaches[:task.obj]) if _POOL else 0
+    return [(task.design, offset + i, *task.values, "object", f"a{i}", "unbalanced", 0, 0, 1, 2,
+             1.0, 1.0, 30.0, None) for i in task.approaches]
+
+
+_POOL: list[object] = []
+
+
+def _memory(evaluations: int, folder: Path) -> None:
+    """Peak RSS of the driver streaming ``evaluations`` stub rows into a store."""
+    import resource
+
+    from underact.design.executors import open_executor
+    from underact.design.sweep_builtin import builtin_sweep
+    from underact.design.sweep_run import open_sweep_store, run_sweep, score_sweep, spec_pool
+
+    designs = max(1, evaluations // 2000)
+    grid = f"torque_ratio=0.2:1.0:{0.8 / max(designs - 1, 1):.12g},stiffness_ratio=0.3"
+    spec = builtin_sweep("sdm", grid=grid)
+    pool = spec_pool(spec)
+    _POOL[:] = [pool]
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    start = time.perf_counter()
+    with open_executor(workers=1) as executor, \
+            open_sweep_store(spec, folder / "memory.sqlite", resume=False) as store:
+        run = run_sweep(spec, store, executor=executor, pool=pool, evaluate=_stub_rows)
+        score_sweep(spec, store, pool)
+        store.export_csv(folder / "memory.csv")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"driver memory: {run.computed} stub evaluations stored, scored and exported in "
+          f"{time.perf_counter() - start:.0f} s; peak RSS {peak:.0f} MiB "
+          f"({before:.0f} MiB before the sweep); target < 1 GiB for 10^6")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--designs", type=int, default=10)
@@ -73,7 +108,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--memory", type=int, metavar="N",
+                        help="only measure the driver's peak RSS streaming N stub evaluations")
     args = parser.parse_args()
+    if args.memory:
+        with tempfile.TemporaryDirectory() as folder:
+            _memory(args.memory, Path(folder))
+        return
     if args.quick:
         args.designs, args.approaches = 4, 50
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "

@@ -43,7 +43,9 @@ DesignOption = Annotated[Path | None, typer.Option(help="DESIGN.toml naming the 
                                                    "(HAND.xml targets).")]
 ObjectsOption = Annotated[str | None, typer.Option(
     help="Comma-separated built-in names or mesh files (default for 'sdm': the paper's five).")]
-ApproachesOption = Annotated[int, typer.Option(min=1, help="Approaches per object.")]
+ApproachesOption = Annotated[str, typer.Option(
+    help="Approaches per object (a number), or an approaches.json naming the objects, the count "
+         "per object and the rolls (docs/sweep.md; every run writes the one it used).")]
 ForceOption = Annotated[float | None, typer.Option(
     help="Closing force of the actuator, in N (default: the force that closes the open hand "
          "fully).")]
@@ -63,7 +65,7 @@ def sweep(
         help="Grid: NAME=START:STOP:STEP (inclusive) or NAME=V1;V2, comma-separated "
              "(default for 'sdm': the paper's).")] = None,
     objects: ObjectsOption = None,
-    approaches: ApproachesOption = 400,
+    approaches: ApproachesOption = "400",
     force: ForceOption = None,
     workers: WorkersOption = 1,
     scheduler: SchedulerOption = None,
@@ -95,7 +97,7 @@ def search(
     seed: Annotated[int, typer.Option(help="Seed (annealing proposals).")] = 0,
     design: DesignOption = None,
     objects: ObjectsOption = None,
-    approaches: ApproachesOption = 400,
+    approaches: ApproachesOption = "400",
     force: ForceOption = None,
     workers: WorkersOption = 1,
     scheduler: SchedulerOption = None,

@@ -6,7 +6,7 @@ import csv
 import io
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,8 +44,23 @@ class SweepOptions:
     parquet: bool
 
 
+def _approaches(value: str, objects: str | None) -> tuple[tuple[ObjectSpec, ...] | None, int, int]:
+    """(objects from a file or None, per object, rolls) of ``--approaches``."""
+    from underact.design.approach_file import load_approach_file
+
+    text = value.strip()
+    if text.isdigit():
+        if int(text) < 1:
+            raise InputError(f"--approaches must be ≥ 1, got {text}")
+        return None, int(text), 2
+    if objects:
+        raise InputError("--objects and an --approaches file both name objects; give one")
+    loaded = load_approach_file(text)
+    return loaded.objects, loaded.per_object, loaded.rolls
+
+
 def build_spec(target: str, *, design: Path | None, grid: str | None, objects: str | None,
-               approaches: int, force: float | None, whole_space: bool = False) -> SweepSpec:
+               approaches: str, force: float | None, whole_space: bool = False) -> SweepSpec:
     """The sweep spec of a command line (``sdm`` or HAND.xml with --design)."""
     from underact.design.design_file import load_design
     from underact.design.sweep_builtin import SDM_GRID, builtin_sweep, sdm_design_space
@@ -53,28 +68,30 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
     from underact.model.household import PAPER_OBJECTS
 
     names = tuple(n.strip() for n in objects.split(",") if n.strip()) if objects else None
+    listed, per_object, rolls = _approaches(approaches, objects)
     if target == "sdm":
         if design is not None:
             raise InputError("--design is for HAND.xml targets; 'sdm' has its own design space")
         text = grid or SDM_GRID
         if whole_space:
             text = _whole_space_grid(sdm_design_space())
-        return builtin_sweep("sdm", grid=text, approaches_per_object=approaches,
+        spec = builtin_sweep("sdm", grid=text, approaches_per_object=per_object,
                              objects=names or PAPER_OBJECTS, force=force)
+        return replace(spec, objects=listed or spec.objects, rolls=rolls)
     if design is None:
         raise InputError(f"{target}: a HAND.xml sweep needs --design DESIGN.toml")
-    if not names:
+    if not names and listed is None:
         raise InputError(f"{target}: a HAND.xml sweep needs --objects (built-in names or mesh "
-                         "files, comma-separated)")
+                         "files, comma-separated) or an --approaches file")
     space = load_design(design)
     if grid is None and not whole_space:
         raise InputError("--grid is required for a HAND.xml sweep, e.g. "
                          f"'{space.parameters[0].name}=START:STOP:STEP'")
     axes: tuple[GridAxis, ...] = parse_grid(
         _whole_space_grid(space) if whole_space else str(grid), space)
-    return SweepSpec(hand=Hand.from_file(target), space=space, grid=axes,
-                     objects=tuple(ObjectSpec.of(get_object(n), n) for n in names),
-                     approaches_per_object=approaches, force=force)
+    specs = listed or tuple(ObjectSpec.of(get_object(n), n) for n in names or ())
+    return SweepSpec(hand=Hand.from_file(target), space=space, grid=axes, objects=specs,
+                     approaches_per_object=per_object, rolls=rolls, force=force)
 
 
 def _whole_space_grid(space: Any) -> str:
@@ -114,8 +131,13 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
         if options.parquet:
             store.export_parquet(out / "results.parquet")
     _write_summary(out, spec, scores, run, where, rows)
+    from underact.design.approach_file import approach_file_document
+
+    write_json_atomic(out / "approaches.json", approach_file_document(
+        spec.objects, spec.approaches_per_object, spec.rolls))
     _print_scores(scores, run)
-    err.print(f"wrote {out}/results.sqlite, results.csv, scores.csv, summary.json, fig3.png",
+    err.print(f"wrote {out}/results.sqlite, results.csv, scores.csv, summary.json, fig3.png, "
+              "approaches.json",
               highlight=False)
     return 0
 

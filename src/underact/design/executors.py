@@ -290,7 +290,7 @@ def executor_slots(executor: Executor) -> int:
         return max(1, int(getattr(executor, "_max_workers", 1)))
     client = getattr(executor, "_client", None)
     if client is not None and type(executor).__name__ == "ClientExecutor":
-        return max(1, sum(client.nthreads().values()))
+        return max(1, int(sum(client.nthreads().values())))
     return 1
 
 

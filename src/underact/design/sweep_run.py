@@ -23,6 +23,7 @@ from underact.design.store import Column, SweepStore, inputs_hash
 from underact.design.sweep import (
     ApproachPool,
     SweepSpec,
+    SweepTask,
     approach_pool,
     evaluate_task,
     result_columns,
@@ -121,7 +122,9 @@ def open_sweep_store(spec: SweepSpec, path: Path, *, resume: bool) -> SweepStore
 
 def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
               pool: ApproachPool | None = None, max_in_flight: int = 8,
-              progress: Callable[[int, int], None] | None = None) -> SweepRun:
+              progress: Callable[[int, int], None] | None = None,
+              evaluate: Callable[[SweepTask], list[tuple[Any, ...]]] = evaluate_task
+              ) -> SweepRun:
     """Compute every evaluation of ``spec`` not yet in ``store`` (module docstring).
 
     Parameters
@@ -134,6 +137,9 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
         Tasks submitted at once (memory stays flat).
     progress
         ``progress(done, total)`` in evaluations, after every task and once at the start.
+    evaluate
+        The task function (a picklable module-level function; the default closes and
+        analyses; benchmarks substitute a stub to measure the driver alone).
     """
     start = time.perf_counter()
     pool = pool or spec_pool(spec)
@@ -146,7 +152,7 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     computed = 0
     tasks = sweep_tasks(spec, pool, done=done)
     del done
-    for _, rows in stream_results(executor, evaluate_task, tasks, max_in_flight=max_in_flight):
+    for _, rows in stream_results(executor, evaluate, tasks, max_in_flight=max_in_flight):
         store.write(rows)
         computed += len(rows)
         if progress is not None:

@@ -20,18 +20,19 @@ _T = TypeVar("_T")
 class Where:
     """Builds field paths for error messages."""
 
-    def __init__(self, source: str, prefix: str = "") -> None:
-        self.source, self.prefix = source, prefix
+    def __init__(self, source: str, prefix: str = "", *,
+                 kind: type[InputError] = GraspFileError) -> None:
+        self.source, self.prefix, self.kind = source, prefix, kind
 
     def at(self, part: str) -> Where:
         """The path of a sub-field (``part`` is a name or ``[index]``)."""
         joiner = "" if part.startswith("[") or not self.prefix else "."
-        return Where(self.source, f"{self.prefix}{joiner}{part}")
+        return Where(self.source, f"{self.prefix}{joiner}{part}", kind=self.kind)
 
-    def error(self, message: str) -> GraspFileError:
-        """The error for this field."""
-        return GraspFileError(f"{self.source}: {self.prefix}: {message}" if self.prefix
-                              else f"{self.source}: {message}")
+    def error(self, message: str) -> InputError:
+        """The error for this field (a :class:`GraspFileError` unless told otherwise)."""
+        return self.kind(f"{self.source}: {self.prefix}: {message}" if self.prefix
+                         else f"{self.source}: {message}")
 
 
 def get_field(obj: Mapping[str, Any], key: str, where: Where, kind: type | tuple[type, ...],
