@@ -129,22 +129,42 @@ def test_blocked_proximal_link_stops_and_the_distal_joint_keeps_closing() -> Non
     assert [c.body for c in closing.contacts] == ["f_1"]
 
 
+def _settled_angle(joint: np.ndarray, centre: np.ndarray, side: float, guess: float) -> float:
+    """Absolute link angle α at which the link through ``joint`` along u(α) is at gap g (the
+    settle gap, touch/2) from the sphere at ``centre``: |(c − joint) × u(α)| − (ρ + R) = g,
+    solved just before the touching angle ``guess`` (the link approaches from below)."""
+    gap = 0.5 * SETTINGS.touch_distance
+    offset = centre - joint
+
+    def excess(alpha: float) -> float:
+        return float(np.linalg.norm(np.cross(offset, _u(alpha, side)))) - RADIUS - SPHERE - gap
+
+    return float(brentq(excess, guess - 0.05, guess))
+
+
 def test_contact_order_on_three_spheres_is_the_hand_derived_one() -> None:
     force = 10.0  # every free joint moves at dθ/ds = r a / k: 2 rad proximal, 1 rad distal
     f_base, g_base = np.array([0.05, 0.0, 0.0]), np.array([-0.05, 0.0, 0.0])
     phi_a, phi_c, psi_b = 0.6, 1.0, 0.7
-    sphere_a = _sphere_touching(f_base, phi_a, 0.02)  # f proximal at s = 0.3
-    sphere_c = _sphere_touching(g_base, phi_c, 0.02, side=-1.0)  # g proximal at s = 0.5
+    sphere_a = _sphere_touching(f_base, phi_a, 0.02)  # f proximal at s ≈ 0.3
+    sphere_c = _sphere_touching(g_base, phi_c, 0.02, side=-1.0)  # g proximal at s ≈ 0.5
     joint_2 = f_base + L1 * _u(phi_a)
     centre_b = joint_2 + 0.02 * _u(phi_a + psi_b) + (RADIUS + SPHERE) * _n(phi_a + psi_b)
-    sphere_b = CollisionPart(kind="sphere", size=(SPHERE,), position=centre_b)  # f distal, 0.7
+    sphere_b = CollisionPart(kind="sphere", size=(SPHERE,), position=centre_b)  # f distal
     hand = _hand([_finger("f", 1.0), _finger("g", -1.0)])
     closing = _close(hand, [sphere_a, sphere_b, sphere_c], force=force)
     events = closing.trace.events
     assert [e.touched for e in events] == [("f_1",), ("g_1",), ("f_2",)]
-    tolerance = SETTINGS.touch_distance / 0.02 + 1e-6
-    np.testing.assert_allclose([e.ramp for e in events], [0.3, 0.5, 0.7], atol=tolerance)
-    expected = [phi_a, psi_b, phi_c, 1.0]  # f: both stopped; g: distal free to r2 a / k2
+    # every touch settles at gap touch/2: solve each link's settling angle from the geometry
+    theta_a = _settled_angle(f_base, sphere_a.position, 1.0, phi_a)
+    theta_c = _settled_angle(g_base, sphere_c.position, -1.0, phi_c)
+    stopped_joint_2 = f_base + L1 * _u(theta_a)
+    theta_b = _settled_angle(stopped_joint_2, centre_b, 1.0, theta_a + psi_b + 0.01) - theta_a
+    # the settle band is ± 5 % of touch/2 in gap: ≤ 2.5e-6 m over levers ≥ 0.02 m
+    tolerance = 0.05 * SETTINGS.touch_distance / 0.02 + 1e-9
+    np.testing.assert_allclose([e.ramp for e in events], [theta_a / 2, theta_c / 2, theta_b],
+                               atol=tolerance)
+    expected = [theta_a, theta_b, theta_c, 1.0]  # f: both stopped; g: distal free to r2 a / k2
     np.testing.assert_allclose(closing.joint_values, expected, atol=tolerance)
     assert len(closing.event_results) == 3 and closing.final is not None
     for event in events:  # every event carries the force it happened at

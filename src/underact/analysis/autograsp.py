@@ -12,7 +12,9 @@ The approach moves the palm along the approach line by *conservative advancement
 smallest hand–object distance D bounds how far a pure translation can go before touching, so each
 move is ``D − touch/2`` (or the detection margin when nothing is within it), but at least
 ``min_approach_move`` (1 mm) so that a link sliding past the object at a small gap does not
-creep; a move that ends in penetration is bisected back to the first touch. Parts thinner than
+creep; a move that ends closer than touch/2 is bisected back. The approach stops with the first
+touch *settled* at a gap of touch/2 (± 5 %), not anywhere within the touch distance, so where it
+stops does not depend on the moves that led there. Parts thinner than
 1 mm could be tunnelled through; none of the built-ins has one.
 """
 
@@ -106,16 +108,18 @@ def approach_until_contact(scene: Scene, start: Pose, direction: FloatArray,
     or already touches at ``start``.
     """
     touch = settings.touch_distance
+    settle, band = 0.5 * touch, 0.05 * touch
     safe, travelled = 0.0, 0.0  # safe: the last travel known to be free of penetration
     for _ in range(settings.max_approach_moves):
         gap = _translated_gap(scene, start, direction, travelled, posture)
-        if gap < 0.0:
-            return None if travelled == 0.0 else _bisect_travel(
-                scene, start, direction, posture, safe, travelled, settings)
-        if gap <= touch:
-            return None if travelled == 0.0 else _translated(start, direction, travelled)
+        if travelled == 0.0 and gap <= touch:
+            return None  # touching (or inside) before moving
+        if abs(gap - settle) <= band:
+            return _translated(start, direction, travelled)
+        if gap < settle:
+            return _bisect_travel(scene, start, direction, posture, safe, travelled, settings)
         safe = travelled
-        move = scene.margin if not np.isfinite(gap) else gap - 0.5 * touch
+        move = scene.margin if not np.isfinite(gap) else gap - settle
         travelled += max(move, settings.min_approach_move)
         if travelled > max_travel:
             return None
@@ -134,14 +138,15 @@ def _translated_gap(scene: Scene, start: Pose, direction: FloatArray, travel: fl
 
 def _bisect_travel(scene: Scene, start: Pose, direction: FloatArray, posture: FloatArray,
                    low: float, high: float, settings: ClosingSettings) -> Pose:
-    """The travel in (low, high) where the first touch is within ``[0, touch_distance]``."""
+    """The travel in (low, high) where the first touch settles at touch/2 (± 5 %)."""
+    settle, band = 0.5 * settings.touch_distance, 0.05 * settings.touch_distance
     for _ in range(settings.bisection_iterations):
         middle = 0.5 * (low + high)
         gap = _translated_gap(scene, start, direction, middle, posture)
-        if gap < 0.0:
-            high = middle
-        elif gap <= settings.touch_distance:
+        if abs(gap - settle) <= band:
             return _translated(start, direction, middle)
+        if gap < settle:
+            high = middle
         else:
             low = middle
     return _translated(start, direction, low)  # grazing: the last pose without penetration

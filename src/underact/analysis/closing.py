@@ -24,8 +24,12 @@ into the object (MuJoCo's distance is exact for primitives and convex parts).
 Steps are conservative advancement in ``s``: each moves every link by less than its distance to
 the object (MuJoCo's distance, or the detection margin when nothing is closer), bounded through
 the joints' rates dθ/ds and a lever bound per link and joint; a step moves at least ``min_move``
-(no creeping) and no joint by more than ``joint_step``, and one that ends in penetration is
-bisected back to the touch. Touches found within one step are one *contact event*.
+(no creeping) and no joint by more than ``joint_step``, and one that ends within the touch
+distance (or in penetration) is bisected back until the first touch is **settled** at a gap of
+half the touch distance (± 5 %). Settling every touch at the same gap, rather than anywhere within
+the touch distance, keeps the outcome from depending on the step sequence (and so on the
+detection margin): a link that passes the object within a hair's breadth touches it or not the
+same way whatever steps led there. Touches found at one settled posture are one *contact event*.
 
 At every contact event, and at the end at full tension (``s = 1``), the equilibrium analysis
 (eq 7–8) runs with the contacts detected at that posture and the actuator forces ``a(s)`` given
@@ -48,6 +52,7 @@ ends closed and a finger that meets the object is loaded by the full force.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -255,9 +260,18 @@ class ClosingTrace:
     trajectory: tuple[FloatArray, FloatArray] | None
     steps: int
 
+    @property
+    def analysed_events(self) -> tuple[ClosingSnapshot, ...]:
+        """The events with contacts to analyse.
+
+        A grazing touch that the bisection could not place within the touch distance blocks
+        its link but may show no contact.
+        """
+        return tuple(e for e in self.events if e.contacts)
+
     def snapshots_to_analyse(self) -> tuple[ClosingSnapshot, ...]:
-        """The events, then the final state when anything touches there."""
-        return self.events + ((self.final,) if self.final.contacts else ())
+        """The analysed events, then the final state when anything touches there."""
+        return self.analysed_events + ((self.final,) if self.final.contacts else ())
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -269,7 +283,8 @@ class TendonClosing:
     trace
         The closing's geometry.
     event_results
-        The analysis of each contact event, in order.
+        The analysis of each contact event with contacts (:attr:`ClosingTrace.analysed_events`),
+        in order.
     final
         The analysis at full force; None when the hand ends touching nothing.
     stable_throughout
@@ -428,7 +443,7 @@ def closing_grasps(trace: ClosingTrace, hand: Hand, *, grasp_object: GraspObject
     grasps, actuations = [], []
     snapshots = trace.snapshots_to_analyse()
     for index, snapshot in enumerate(snapshots):
-        suffix = "final" if index == len(trace.events) else f"event{index}"
+        suffix = "final" if index == len(trace.analysed_events) else f"event{index}"
         grasps.append(Grasp(
             id=f"{grasp_id}_{suffix}",
             joint_values=dict(zip(hand.joint_names, snapshot.joint_values.tolist(), strict=True)),
@@ -445,8 +460,9 @@ def closing_outcome(trace: ClosingTrace, results: Sequence[EquilibriumResult]) -
     if len(results) != expected:
         raise ProblemDefinitionError(f"a closing with {expected} analysed instants got "
                                      f"{len(results)} results")
-    event_results = tuple(results[:len(trace.events)])
-    final = results[len(trace.events)] if trace.final.contacts else None
+    analysed = len(trace.analysed_events)
+    event_results = tuple(results[:analysed])
+    final = results[analysed] if trace.final.contacts else None
     slipped = any(r.verdict is Verdict.SLIP for r in event_results)
     return TendonClosing(
         trace=trace, event_results=event_results, final=final,
@@ -474,16 +490,21 @@ class _Closer:
         self.ancestors, self.levers, self.hand_bodies = _scene_tables(scene)
         self.distances = np.full(scene.model.nbody, np.inf)  # (nbody,) at the placed posture
         self.queries = 0
+        self.settle_gap = 0.5 * settings.touch_distance  # [m] where touches are placed
+        self.settle_tolerance = 0.05 * settings.touch_distance
+        self.check_horizon = 2.0 * settings.touch_distance  # [m] enough to place a touch
         self.low, self.high = mechanism.ranges[:, 0].copy(), mechanism.ranges[:, 1].copy()
         # constant moment arms: the balance is θ = clamp(θ_rest + s Δ), Δ = K⁻¹ τ(a_max)
         self.deflection: FloatArray | None = (
             mechanism.torques(mechanism.rest, forces) / mechanism.stiffness
             if mechanism.constant_arms else None)
 
-    def place(self, q: FloatArray) -> FloatArray:
+    def place(self, q: FloatArray, bodies: BoolArray | None = None,
+              horizon: FloatArray | float | None = None) -> FloatArray:
+        """Place at q; distances of ``bodies`` (default: all) up to ``horizon`` (Scene)."""
         self.scene.place(self.pose, q)
         self.queries += 1
-        self.distances = self.scene.body_distances()
+        self.distances = self.scene.body_distances(bodies, horizon)
         return self.distances
 
     def snapshot(self, state: _State, touched: BoolArray) -> ClosingSnapshot:
@@ -522,8 +543,12 @@ class _Closer:
         moving: BoolArray = self.ancestors[:, rate != 0.0].any(axis=1) & self.hand_bodies
         next_ramp = min(1.0, state.ramp + self._safe_step(rate, moving))
         target = self.posture(next_ramp, state)
-        gaps = self.place(target)[moving]
-        if float(np.min(gaps, initial=np.inf)) >= 0.0:
+        gap = float(np.min(self.place(target, moving, self._horizon(rate))[moving],
+                           initial=np.inf))
+        if gap > self.settle_gap + self.settle_tolerance:
+            state.ramp, state.q = next_ramp, target
+            return none
+        if abs(gap - self.settle_gap) <= self.settle_tolerance:
             state.ramp, state.q = next_ramp, target
             return self.touching(moving)
         return self._bisect(state, next_ramp, moving)
@@ -541,35 +566,44 @@ class _Closer:
         moving_rate: FloatArray = np.where(still, 0.0, rate)
         return moving_rate
 
+    def _horizon(self, rate: FloatArray) -> FloatArray:
+        """(nbody,) [m]: how far each body can move in the largest step, plus the touch distance.
+
+        A gap beyond it cannot shorten the next step, so it need not be exact.
+        """
+        largest = self.settings.joint_step / max(float(np.max(np.abs(rate))), 1e-300)
+        horizon: FloatArray = self.levers @ np.abs(rate) * largest + self.settings.touch_distance
+        return horizon
+
     def _safe_step(self, rate: FloatArray, moving: BoolArray) -> float:
         settings = self.settings
         speed = self.levers[moving] @ np.abs(rate)  # [m per unit s], per moving body
         gaps = self.distances[moving]
-        room = np.where(np.isfinite(gaps), gaps, self.scene.margin) - 0.5 * settings.touch_distance
+        room = np.where(np.isfinite(gaps), gaps, self.scene.margin) - settings.touch_distance
         room = np.maximum(room, settings.min_move)
         with np.errstate(divide="ignore"):
             step = float(np.min(room / speed, initial=np.inf))
         return min(step, settings.joint_step / float(np.max(np.abs(rate))))
 
     def _bisect(self, state: _State, high: float, moving: BoolArray) -> BoolArray:
-        """Place the first touch in (state.ramp, high) within [0, touch_distance]."""
-        low = state.ramp
-        touch = self.settings.touch_distance
+        """Settle the first touch in (state.ramp, high) at a gap of touch/2 (± 5 %)."""
+        low = state.ramp  # the first moving body is farther than touch_distance at low
         for _ in range(self.settings.bisection_iterations):
             middle = 0.5 * (low + high)
             q = self.posture(middle, state)
-            gap = float(np.min(self.place(q)[moving], initial=np.inf))
-            if gap < 0.0:
-                high = middle
-            elif gap <= touch:
+            gap = float(np.min(self.place(q, moving, self.check_horizon)[moving],
+                               initial=np.inf))
+            if abs(gap - self.settle_gap) <= self.settle_tolerance:
                 state.ramp, state.q = middle, q
                 return self.touching(moving)
+            if gap < self.settle_gap:
+                high = middle
             else:
                 low = middle
         # grazing: stop at the last posture without penetration; the penetrating bodies touch
-        grazing = (self.place(self.posture(high, state)) < 0.0) & moving
+        grazing = (self.place(self.posture(high, state), moving) < 0.0) & moving
         state.ramp, state.q = low, self.posture(low, state)
-        self.place(state.q)
+        self.place(state.q, moving)
         return grazing | self.touching(moving)
 
 
@@ -594,7 +628,12 @@ def lever_bounds(scene: Scene) -> FloatArray:
     distal segments are then not rigid, so hands with slides get no bound through them: L = ∞
     for hinges proximal to a slide).
     """
-    model = scene.model
+    model = copy.deepcopy(scene.model)  # base at the identity: the bound must not depend on
+    base = int(np.asarray(model.jnt_bodyid)[0]) if model.njnt else 0  # where the scene was
+    while base > 0 and int(model.body_parentid[base]) > 0:  # last placed (bits included)
+        base = int(model.body_parentid[base])
+    model.body_pos[base] = 0.0
+    model.body_quat[base] = (1.0, 0.0, 0.0, 0.0)
     data = mujoco.MjData(model)
     nv = len(scene.hand.joint_names)
     data.qpos[:nv] = 0.0

@@ -224,3 +224,7 @@ def _prepare_backend(backend: str) -> None:
 def main() -> None:
     """Console-script entry point."""
     app()
+
+
+if __name__ == "__main__":
+    main()

@@ -115,9 +115,9 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     err = Console(stderr=True)
     pool = spec_pool(spec)
     store_path = out / "results.sqlite"
-    with open_sweep_store(spec, store_path, resume=options.resume) as store, \
-            open_executor(workers=options.workers, scheduler=options.scheduler,
-                          local_cluster=options.local_cluster) as executor, _progress() as bar:
+    with open_executor(workers=options.workers, scheduler=options.scheduler,
+                       local_cluster=options.local_cluster) as executor, \
+            open_sweep_store(spec, store_path, resume=options.resume) as store, _progress() as bar:
         where = describe_executor(executor)
         total = len(spec.designs) * pool.size
         err.print(f"sweep: {len(spec.designs)} designs × {pool.size} approaches = {total} "

@@ -59,7 +59,7 @@ __all__ = ["ApproachPool", "GridAxis", "ObjectSpec", "SweepSpec", "SweepTask", "
 
 _CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
 _MAX_AXIS_VALUES = 10_000  # per grid axis: a mistyped step must not exhaust memory
-_SCENE_MARGIN = 0.04  # [m] detection margin of closing scenes: longer safe steps when far
+_SCENE_MARGIN = 0.02  # [m] detection margin of closing scenes (measured fastest of 5, 10, 20 mm)
 
 
 @dataclass(frozen=True, slots=True)

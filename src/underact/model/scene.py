@@ -9,6 +9,23 @@ bodies).
 Collision filtering: hand geoms collide with object geoms only (``contype``/``conaffinity``), so
 fingers may pass through each other but never through the object.
 
+Distances: :meth:`Scene.place` runs MuJoCo's collision with multi-point convex contacts
+(``multiccd``) **off**. With it on, the extra manifold points of a mesh pair report distances
+that overestimate the true gap by up to the detection margin, and a few slightly penetrating
+pairs are reported as apart (measured against ``mj_geomDistance`` on random poses of the SDM hand
+on CoACD meshes: up to 0.7 mm at a 5 mm margin, 14 mm at 40 mm); with it off the reported
+distance of every pair within the margin matched ``mj_geomDistance`` exactly and no penetration
+was missed. :meth:`Scene.detect_contacts` turns it back on for the contact points themselves.
+
+Unreported pairs: MuJoCo does not report every hand–object geom pair within the margin (seen on
+random SDM-hand poses over CoACD meshes: about a third of the separated capsule–mesh pairs within
+the margin, e.g. 8.6 mm from a part with a 40 mm margin, confirmed by ``mj_geomDistance`` and by
+sampling the surfaces; disabling the midphase did not change it). "Nothing reported" therefore
+does not mean "farther than the margin", and a conservative-advancement step of the margin could
+tunnel through a thin part. :meth:`Scene.body_distances` completes the picture: for a hand body
+with no reported contact, every object part whose bounding sphere comes within the margin of the
+body's geoms' spheres is measured with ``mj_geomDistance``.
+
 Contacts
 --------
 MuJoCo reports a contact for each hand–object geom pair closer than the detection margin
@@ -33,7 +50,7 @@ from underact.exceptions import GeometryError, ModelError
 from underact.model.grasp import Contact
 from underact.model.hand import Hand
 from underact.model.pose import Pose
-from underact.typed import FloatArray, IntArray
+from underact.typed import BoolArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
     from underact.model.collision import CollisionPart
@@ -121,9 +138,24 @@ class Scene:
         self.body_names = tuple(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) or ""
                                 for b in range(self.model.nbody))
         self._object_qpos = self.data.qpos[self._nv:self._nv + 7].copy()
+        collides = np.asarray(self.model.geom_contype) | np.asarray(self.model.geom_conaffinity)
+        self._hand_geoms: IntArray = np.flatnonzero(~self.object_geoms & (collides > 0))
+        self._part_geoms: IntArray = np.flatnonzero(self.object_geoms)
+        self._radii: FloatArray = np.asarray(self.model.geom_rbound, dtype=float)
+        capsule = np.asarray(self.model.geom_type) == int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+        size = np.asarray(self.model.geom_size, dtype=float)
+        # a capsule is its axis segment (half length) swept by its radius; others their sphere
+        self._half_lengths: FloatArray = np.where(capsule, size[:, 1], 0.0)
+        self._reach: FloatArray = np.where(capsule, size[:, 0], self._radii)
+        self._fromto = np.zeros(6)
 
     def _configure_collisions(self) -> None:
         model = self.model
+        self._distance_flags = int(model.opt.disableflags) | int(
+            mujoco.mjtDisableBit.mjDSBL_MULTICCD)
+        self._manifold_flags = int(model.opt.disableflags) & ~int(
+            mujoco.mjtDisableBit.mjDSBL_MULTICCD)
+        model.opt.disableflags = self._distance_flags
         model.geom_contype[:] = np.where(self.object_geoms, 0, 1)
         model.geom_conaffinity[:] = np.where(self.object_geoms, 1, 0)
         model.geom_margin[:] = np.where(self.object_geoms, self.margin, 0.0)
@@ -140,25 +172,79 @@ class Scene:
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
 
-    def body_distances(self) -> FloatArray:
-        """(nbody,) float, [m]: each body's smallest contact distance (inf: none within margin).
+    def body_distances(self, bodies: BoolArray | None = None,
+                       horizon: FloatArray | float | None = None) -> FloatArray:
+        """(nbody,) float, [m]: each body's smallest distance to the object (inf: beyond margin).
 
-        Reflects the last :meth:`place`. Index with MuJoCo body ids of the scene (the hand's
-        bodies keep their names; see :attr:`body_names`).
+        MuJoCo's reported contacts, completed by exact distances (module docstring) for the
+        hand bodies in ``bodies`` ((nbody,) bool; default all) up to ``horizon`` ((nbody,) or
+        scalar [m], default the margin): a body farther than its horizon reads a value ≥ it
+        (possibly inf). Reflects the last :meth:`place`. Index with MuJoCo body ids of the scene
+        (the hand's bodies keep their names; see :attr:`body_names`).
         """
         distances = np.full(self.model.nbody, np.inf)
         count = self.data.ncon
+        reported: set[tuple[int, int]] = set()
         if count:
             geoms = np.asarray(self.data.contact.geom[:count])
-            hand_geom = np.where(self.object_geoms[geoms[:, 0]], geoms[:, 1], geoms[:, 0])
+            object_first = self.object_geoms[geoms[:, 0]]
+            hand_geom = np.where(object_first, geoms[:, 1], geoms[:, 0])
+            part_geom = np.where(object_first, geoms[:, 0], geoms[:, 1])
             np.minimum.at(distances, self._body_of_geom[hand_geom],
                           np.asarray(self.data.contact.dist[:count]))
+            reported = set(zip(hand_geom.tolist(), part_geom.tolist(), strict=True))
+        hand = self._hand_geoms
+        if bodies is not None:
+            hand = hand[bodies[self._body_of_geom[hand]]]
+        if hand.size:
+            limit = np.minimum(np.broadcast_to(self.margin if horizon is None else horizon,
+                                               distances.shape), self.margin)
+            self._complete(distances, reported, hand, limit)
         return distances
+
+    def _complete(self, distances: FloatArray, reported: set[tuple[int, int]],
+                  hand: IntArray, limit: FloatArray) -> None:
+        """Exact distances of the near hand–part pairs MuJoCo did not report (module docstring)."""
+        data = self.data
+        parts = self._part_geoms
+        part_centres = np.asarray(data.geom_xpos)[parts]  # (P, 3)
+        centres = np.asarray(data.geom_xpos)[hand]  # (H, 3)
+        axes = np.asarray(data.geom_xmat)[hand].reshape(-1, 3, 3)[:, :, 2]  # (H, 3)
+        half = self._half_lengths[hand]  # (H,) capsule half length, 0 otherwise
+        along = np.clip(np.einsum("hpk,hk->hp", part_centres[None] - centres[:, None], axes),
+                        -half[:, None], half[:, None])
+        nearest = centres[:, None] + along[:, :, None] * axes[:, None]
+        offset = part_centres[None] - nearest
+        bound = (np.sqrt(np.einsum("hpk,hpk->hp", offset, offset))
+                 - self._reach[hand][:, None] - self._radii[parts][None, :])
+        bodies = self._body_of_geom
+        rows, cols = np.nonzero(bound < limit[bodies[hand]][:, None])
+        order = np.argsort(bound[rows, cols], kind="stable")  # nearest bounds first
+        for g, p, lower in zip(hand[rows[order]].tolist(), parts[cols[order]].tolist(),
+                               bound[rows, cols][order].tolist(), strict=True):
+            body = bodies[g]
+            if lower >= distances[body] or (g, p) in reported:
+                continue  # cannot lower this body's distance, or MuJoCo measured it
+            reach = float(limit[body])
+            gap = mujoco.mj_geomDistance(self.model, data, g, p, reach, self._fromto)
+            if gap < reach:
+                distances[body] = min(distances[body], gap)
 
     def detect_contacts(self, *, touch_distance: float = DEFAULT_TOUCH_DISTANCE,
                         merge_distance: float = DEFAULT_MERGE_DISTANCE
                         ) -> list[DetectedContact]:
-        """Hand–object contacts of the last :meth:`place` (module docstring), merged."""
+        """Hand–object contacts of the last :meth:`place` (module docstring), merged.
+
+        Runs MuJoCo's collision again with multi-point contact manifolds (``multiccd``), so a
+        flat face on a flat face gives the corners of its patch; :meth:`place` leaves them off
+        because the distances of their points overestimate the gap (module docstring).
+        """
+        model = self.model
+        model.opt.disableflags = self._manifold_flags
+        try:
+            mujoco.mj_collision(model, self.data)
+        finally:
+            model.opt.disableflags = self._distance_flags
         count = self.data.ncon
         if not count:
             return []

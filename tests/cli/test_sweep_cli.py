@@ -1,0 +1,318 @@
+"""``underact sweep`` and ``underact search`` end to end: resume after SIGKILL, Dask, bad input.
+
+Rows are compared exactly, every column, read with sqlite3 (read-only) in (design, grasp) order.
+Interrupted runs are real subprocesses (``sys.executable -c "...main()"``: ``python -m
+underact.cli.main`` has no ``__main__`` guard and would run nothing), each the leader of its own
+process group, so a SIGKILL of the group also takes its worker processes. The rest runs in this
+process through ``typer.testing.CliRunner``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from contextlib import closing
+from pathlib import Path
+from typing import Any
+
+import pytest
+from tests.dask_cluster import dask_cluster
+from typer.testing import CliRunner, Result
+
+from underact.cli.main import app
+from underact.design.sweep_builtin import sdm_design_space
+from underact.model.sdm_hand import FINGER_NAMES, PROXIMAL_ARM, PROXIMAL_STIFFNESS, sdm_hand_xml
+
+SMALL_GRID = "torque_ratio=0.2;0.6,stiffness_ratio=0.3;1.0"
+SMALL = ("--approaches", "4", "--objects", "glass,mug", "--grid", SMALL_GRID)
+SMALL_TOTAL = 4 * 2 * 4
+# Several seconds on one worker: 18 tasks (one per design × object), rows arrive task by task.
+BIG = ("--approaches", "8", "--objects", "glass,mug,flask",
+       "--grid", "torque_ratio=0.2;0.6,stiffness_ratio=0.3;0.6;1.0")
+BIG_TOTAL = 6 * 3 * 8
+CLI = (sys.executable, "-c", "from underact.cli.main import main; main()")
+
+
+def _invoke(*args: object) -> Result:
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def _ok(result: Result) -> Result:
+    assert result.exit_code == 0, (result.stdout, result.stderr, result.exception)
+    return result
+
+
+def _connect_read_only(store: Path) -> sqlite3.Connection:
+    return sqlite3.connect(f"{store.resolve().as_uri()}?mode=ro", uri=True, timeout=10.0)
+
+
+def _rows(folder: Path) -> list[tuple[Any, ...]]:
+    with closing(_connect_read_only(folder / "results.sqlite")) as conn:
+        return conn.execute("SELECT * FROM results ORDER BY design, grasp").fetchall()
+
+
+def _count(store: Path) -> int:
+    with closing(_connect_read_only(store)) as conn:
+        return int(conn.execute("SELECT COUNT(*) FROM results").fetchone()[0])
+
+
+def _summary(folder: Path) -> dict[str, Any]:
+    document: dict[str, Any] = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    return document
+
+
+def _sweep(folder: Path, *args: object) -> Path:
+    _ok(_invoke("sweep", "sdm", "--out", folder, *args))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def small_reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An uninterrupted one-worker run of the SMALL sweep."""
+    return _sweep(tmp_path_factory.mktemp("small") / "run", *SMALL, "--workers", "1")
+
+
+@pytest.fixture(scope="module")
+def big_reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An uninterrupted one-worker run of the BIG sweep."""
+    return _sweep(tmp_path_factory.mktemp("big") / "run", *BIG, "--workers", "1")
+
+
+# ---------------------------------------------------------------------------- subprocesses
+def _start(args: Sequence[object], log: Path) -> subprocess.Popen[bytes]:
+    with log.open("wb") as handle:  # the child keeps its own descriptor
+        return subprocess.Popen([*CLI, *(str(a) for a in args)], stdout=handle,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True)
+
+
+def _kill_group(process: subprocess.Popen[bytes]) -> None:
+    try:
+        os.killpg(process.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    process.wait(timeout=30)
+
+
+def _wait_until_group_is_gone(pgid: int, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"processes of group {pgid} still run {timeout:g} s after SIGKILL")
+
+
+def _wait_for_rows(store: Path, process: subprocess.Popen[bytes], log: Path,
+                   timeout: float = 180.0) -> int:
+    """Poll the store (read-only) until it holds a row; the count seen."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            pytest.fail(f"the sweep exited ({process.returncode}) before it was killed:\n"
+                        f"{log.read_text(errors='replace')[-3000:]}")
+        try:
+            count = _count(store) if store.exists() else 0
+        except sqlite3.Error:  # being created, or the WAL index not there yet
+            count = 0
+        if count:
+            return count
+        time.sleep(0.02)
+    pytest.fail(f"no row in {store} after {timeout:g} s:\n{log.read_text(errors='replace')}")
+
+
+# ---------------------------------------------------------------------------- help
+def test_sweep_help_explains_resume_scheduler_and_the_grid() -> None:
+    text = _ok(_invoke("sweep", "--help")).stdout
+    for word in ("--resume", "--scheduler", "NAME=START:STOP:STEP", "(inclusive)",
+                 "NAME=V1;V2", "--workers"):
+        assert word in text, word
+
+
+# ---------------------------------------------------------------------------- kill and resume
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sigkill_then_resume_gives_the_rows_of_an_uninterrupted_run(
+        tmp_path: Path, big_reference: Path, workers: int) -> None:
+    out, log = tmp_path / "killed", tmp_path / "killed.log"
+    store = out / "results.sqlite"
+    process = _start(["sweep", "sdm", "--out", out, *BIG, "--workers", workers], log)
+    try:
+        _wait_for_rows(store, process, log)
+        os.killpg(process.pid, signal.SIGKILL)  # the driver and its worker processes
+        process.wait(timeout=30)
+    finally:
+        _kill_group(process)
+    assert process.returncode == -signal.SIGKILL
+    _wait_until_group_is_gone(process.pid)
+    at_kill = _count(store)
+    assert 0 < at_kill < BIG_TOTAL, at_kill
+    assert not (out / "summary.json").exists()
+
+    _ok(_invoke("sweep", "sdm", "--out", out, *BIG, "--workers", workers, "--resume"))
+    assert _rows(out) == _rows(big_reference)
+    assert len(_rows(out)) == BIG_TOTAL
+    assert (out / "results.csv").read_bytes() == (big_reference / "results.csv").read_bytes()
+    run, reference = _summary(out), _summary(big_reference)
+    assert run["run"]["evaluations"] == run["run"]["rows"] == BIG_TOTAL
+    assert run["run"]["computed_now"] == BIG_TOTAL - at_kill
+    assert run["scores"] == reference["scores"] and run["inputs"] == reference["inputs"]
+
+
+def test_resume_of_a_finished_sweep_computes_nothing(tmp_path: Path,
+                                                     small_reference: Path) -> None:
+    out = tmp_path / "run"
+    shutil.copytree(small_reference, out)
+    _ok(_invoke("sweep", "sdm", "--out", out, *SMALL, "--resume"))
+    assert _summary(out)["run"]["computed_now"] == 0
+    assert _rows(out) == _rows(small_reference)
+
+
+# ---------------------------------------------------------------------------- Dask
+def test_dask_scheduler_gives_the_rows_of_one_local_worker(tmp_path: Path,
+                                                          small_reference: Path) -> None:
+    out = tmp_path / "dask"
+    with dask_cluster(n_workers=2) as cluster:
+        _sweep(out, *SMALL, "--scheduler", cluster.address)
+    assert _rows(out) == _rows(small_reference)
+    assert len(_rows(out)) == SMALL_TOTAL
+    run = _summary(out)["run"]
+    assert run["executor"] == f"dask {cluster.address} (2 workers)"
+    assert run["computed_now"] == SMALL_TOTAL
+
+
+@pytest.mark.slow
+def test_killing_one_dask_worker_mid_run_still_gives_every_row(tmp_path: Path,
+                                                              big_reference: Path) -> None:
+    out, log = tmp_path / "dask", tmp_path / "dask.log"
+    store = out / "results.sqlite"
+    with dask_cluster(n_workers=2) as cluster:
+        process = _start(["sweep", "sdm", "--out", out, *BIG, "--scheduler", cluster.address],
+                         log)
+        try:
+            _wait_for_rows(store, process, log)
+            cluster.kill_worker(0)
+            left = BIG_TOTAL - _count(store)
+            process.wait(timeout=300)
+        finally:
+            _kill_group(process)
+    assert left > 0, "the sweep finished before the worker was killed"
+    assert process.returncode == 0, log.read_text(errors="replace")
+    assert _rows(out) == _rows(big_reference)
+    run = _summary(out)["run"]
+    assert run["computed_now"] == run["rows"] == BIG_TOTAL
+
+
+# ---------------------------------------------------------------------------- HAND.xml
+@pytest.fixture(scope="module")
+def hand_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The SDM hand's MJCF and a DESIGN.toml equal to the built-in sdm design space."""
+    folder = tmp_path_factory.mktemp("hand files")
+    hand, design = folder / "hand.xml", folder / "design.toml"
+    hand.write_text(sdm_hand_xml(), encoding="utf-8")
+    arms = ", ".join(f'["{f}_flexor", "{f}_j2"]' for f in FINGER_NAMES)
+    joints = ", ".join(f'"{f}_j2"' for f in FINGER_NAMES)
+    space = {p.name: p for p in sdm_design_space().parameters}
+    torque, stiffness = space["torque_ratio"], space["stiffness_ratio"]
+    design.write_text(
+        f'[[parameter]]\nname = "torque_ratio"\nkind = "moment_arm"\nentries = [{arms}]\n'
+        f"min = {torque.low!r}\nmax = {torque.high!r}\nscale = {PROXIMAL_ARM!r}\n\n"
+        f'[[parameter]]\nname = "stiffness_ratio"\nkind = "stiffness"\njoints = [{joints}]\n'
+        f"min = {stiffness.low!r}\nmax = {stiffness.high!r}\n"
+        f"scale = {PROXIMAL_STIFFNESS!r}\n", encoding="utf-8")
+    return hand, design
+
+
+def test_a_hand_file_with_the_builtin_design_gives_the_builtin_rows(
+        tmp_path: Path, small_reference: Path, hand_files: tuple[Path, Path]) -> None:
+    hand, design = hand_files
+    out = tmp_path / "hand"
+    _ok(_invoke("sweep", hand, "--design", design, "--out", out, *SMALL))
+    assert _rows(out) == _rows(small_reference)
+
+
+# ---------------------------------------------------------------------------- bad input
+BAD_INPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "resume-other-approaches": (
+        ("sdm", "--resume", "--approaches", "3", "--objects", "glass,mug", "--grid", SMALL_GRID),
+        ("cannot be resumed", "approaches_per_object")),
+    "resume-other-grid": (
+        ("sdm", "--resume", "--approaches", "4", "--objects", "glass,mug",
+         "--grid", "torque_ratio=0.2;0.8,stiffness_ratio=0.3;1.0"),
+        ("cannot be resumed", "grid.torque_ratio")),
+    "resume-other-objects": (
+        ("sdm", "--resume", "--approaches", "4", "--objects", "glass,flask", "--grid", SMALL_GRID),
+        ("cannot be resumed", "objects")),
+    "existing-store-without-resume": (("sdm", *SMALL), ("already exists", "--resume")),
+    "hand-without-design": (
+        ("HAND", "--objects", "glass", "--grid", "torque_ratio=0.2"), ("--design",)),
+    "hand-without-objects": (
+        ("HAND", "--design", "DESIGN", "--grid", "torque_ratio=0.2"), ("--objects",)),
+    "unknown-object": (
+        ("sdm", "--approaches", "4", "--objects", "glass,teapot", "--grid", SMALL_GRID),
+        ("'teapot'", "'glass'", "'mug'")),
+    "malformed-grid": (
+        ("sdm", "--approaches", "4", "--objects", "glass,mug", "--grid", "torque_ratio=0.2:1.0"),
+        ("--grid", "START:STOP:STEP")),
+    "unknown-grid-parameter": (
+        ("sdm", "--approaches", "4", "--objects", "glass,mug", "--grid", "finger_length=0.1"),
+        ("'finger_length'", "stiffness_ratio", "torque_ratio")),
+}
+
+
+def _snapshot(folder: Path) -> dict[str, str]:
+    """sha256 of every file but the store (its rows are compared; -wal/-shm come and go)."""
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.iterdir()) if not p.name.startswith("results.sqlite")}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUT), ids=list(BAD_INPUT))
+def test_bad_input_is_one_error_line_and_loses_nothing_in_out(
+        tmp_path: Path, small_reference: Path, hand_files: tuple[Path, Path],
+        case: str) -> None:
+    out = tmp_path / "run"
+    shutil.copytree(small_reference, out)
+    before = _snapshot(out)
+    args, words = BAD_INPUT[case]
+    hand, design = hand_files
+    argv = [{"HAND": str(hand), "DESIGN": str(design)}.get(a, a) for a in args]
+    result = _invoke("sweep", *argv, "--out", out)
+    assert result.exit_code == 1, (result.stdout, result.stderr, result.exception)
+    assert isinstance(result.exception, SystemExit), result.exception
+    assert "Traceback" not in result.output
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, result.stderr
+    for word in words:
+        assert word in result.stderr, f"{word!r} not in {result.stderr!r}"
+    assert _snapshot(out) == before
+    assert _rows(out) == _rows(small_reference)
+
+
+# ---------------------------------------------------------------------------- search
+def test_search_writes_a_history_within_budget_and_a_best_design_in_bounds(
+        tmp_path: Path) -> None:
+    _ok(_invoke("search", "sdm", "--method", "nelder-mead", "--evaluations", "6",
+                "--approaches", "4", "--objects", "glass", "--out", tmp_path))
+    result = json.loads((tmp_path / "search.json").read_text(encoding="utf-8"))["result"]
+    bounds = {p.name: (p.low, p.high) for p in sdm_design_space().parameters}
+    assert result["method"] == "nelder-mead"
+    assert result["space"] == {"names": list(bounds), "lower": [b[0] for b in bounds.values()],
+                               "upper": [b[1] for b in bounds.values()]}
+    designs, values = result["history_designs"], result["history_values"]
+    assert 1 <= len(designs) == len(values) == result["evaluations"] <= 6
+    for design in [*designs, result["best_design"]]:
+        assert all(low <= v <= high for v, (low, high) in zip(design, bounds.values(),
+                                                                strict=True)), design
+    assert result["best_design"] in designs
+    assert result["best_value"] == max(values)
+    for value in values:  # the stable fraction of 4 approaches on one object
+        assert 0 <= value <= 1 and (4 * value) == round(4 * value)

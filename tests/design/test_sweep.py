@@ -1,0 +1,329 @@
+"""The design sweep's library API: grid parsing, tasks, scoring, executors, worker caches.
+
+The CLI side (SIGKILL and resume, Dask, bad input) is in tests/cli/test_sweep_cli.py.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import underact.design.sweep as sweep_module
+from underact.design.design_file import DesignParameter, DesignSpace
+from underact.design.executors import open_executor
+from underact.design.store import SweepStore
+from underact.design.sweep import (
+    ApproachPool,
+    SweepSpec,
+    evaluate_task,
+    parse_grid,
+    result_columns,
+    sweep_tasks,
+)
+from underact.design.sweep_builtin import builtin_sweep, sdm_design_space
+from underact.design.sweep_run import open_sweep_store, run_sweep, score_sweep, spec_pool
+from underact.exceptions import InputError
+
+SMALL_GRID = "torque_ratio=0.2;0.6,stiffness_ratio=0.3;1.0"
+
+
+def _spec(grid: str = SMALL_GRID, objects: tuple[str, ...] = ("glass", "mug"),
+          approaches: int = 4, block: int = 50) -> SweepSpec:
+    spec = builtin_sweep("sdm", grid=grid, approaches_per_object=approaches, objects=objects)
+    return replace(spec, block=block)
+
+
+def _run(spec: SweepSpec, path: Path, *, workers: int) -> list[tuple[Any, ...]]:
+    """Run ``spec`` to completion into a new store at ``path``; its rows."""
+    with open_sweep_store(spec, path, resume=False) as store, \
+            open_executor(workers=workers) as executor:
+        run = run_sweep(spec, store, executor=executor)
+        assert run.computed == run.evaluations == store.count()
+        return list(store.iter_rows())
+
+
+# ---------------------------------------------------------------------------- parse_grid
+@pytest.fixture(scope="module")
+def space() -> DesignSpace:
+    return sdm_design_space()
+
+
+def _values(text: str, space: DesignSpace) -> list[tuple[str, tuple[float, ...]]]:
+    return [(axis.name, axis.values) for axis in parse_grid(text, space)]
+
+
+def test_range_includes_its_stop_without_floating_noise(space: DesignSpace) -> None:
+    # 0.2 + 2 · 0.2 is 0.6000000000000001 and (1.0 − 0.2) / 0.2 is 3.9999999999999996 in
+    # floating point: the parsed grid must still be the five decimal values, stop included.
+    assert _values("torque_ratio=0.2:1.0:0.2", space) == [
+        ("torque_ratio", (0.2, 0.4, 0.6, 0.8, 1.0))]
+    assert _values("stiffness_ratio=0.1:1.0:0.1", space) == [
+        ("stiffness_ratio", (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0))]
+    assert _values("stiffness_ratio=0.1:0.3:0.1", space) == [("stiffness_ratio", (0.1, 0.2, 0.3))]
+
+
+def test_range_stops_at_the_last_step_inside(space: DesignSpace) -> None:
+    assert _values("torque_ratio=0.2:0.9:0.3", space) == [("torque_ratio", (0.2, 0.5, 0.8))]
+    assert _values("torque_ratio=0.5:0.5:0.1", space) == [("torque_ratio", (0.5,))]
+
+
+def test_lists_and_several_axes_in_the_given_order(space: DesignSpace) -> None:
+    assert _values(" stiffness_ratio = 0.3 ; 0.7 , torque_ratio=0.2:0.6:0.2 ", space) == [
+        ("stiffness_ratio", (0.3, 0.7)), ("torque_ratio", (0.2, 0.4, 0.6))]
+    assert _values("torque_ratio=0.25", space) == [("torque_ratio", (0.25,))]
+
+
+def test_bound_values_are_accepted(space: DesignSpace) -> None:
+    assert _values("torque_ratio=0.2;1.0,stiffness_ratio=0.1;1", space) == [
+        ("torque_ratio", (0.2, 1.0)), ("stiffness_ratio", (0.1, 1.0))]
+
+
+def test_unknown_parameter_lists_the_parameters(space: DesignSpace) -> None:
+    with pytest.raises(InputError) as caught:
+        parse_grid("finger_length=0.1;0.2", space)
+    message = str(caught.value)
+    assert "'finger_length'" in message
+    assert "stiffness_ratio" in message and "torque_ratio" in message
+
+
+@pytest.mark.parametrize(("text", "bad"), [
+    ("torque_ratio=0.1;0.6", "0.1"),
+    ("torque_ratio=0.2:1.2:0.2", "1.2"),
+    ("stiffness_ratio=0.05", "0.05"),
+    ("stiffness_ratio=-0.5", "-0.5"),
+])
+def test_values_outside_the_bounds_are_refused(space: DesignSpace, text: str, bad: str) -> None:
+    name = text.split("=")[0]
+    low, high = {p.name: (p.low, p.high) for p in space.parameters}[name]
+    with pytest.raises(InputError, match="outside its bounds") as caught:
+        parse_grid(text, space)
+    message = str(caught.value)
+    assert name in message and bad in message and f"[{low}, {high}]" in message
+
+
+@pytest.mark.parametrize("text", [
+    "torque_ratio",  # no '='
+    "torque_ratio=",  # no value
+    "=0.2",  # no name
+    "torque_ratio=0.2=0.4",
+    "torque_ratio=a;b",
+    "torque_ratio=0.2;;0.4",
+    "torque_ratio=0.2:1.0",  # two range fields
+    "torque_ratio=0.2:1.0:0.2:0.1",  # four
+    "torque_ratio=0.2:1.0:0",  # zero step
+    "torque_ratio=0.2:1.0:-0.2",  # negative step
+    "torque_ratio=1.0:0.2:0.2",  # stop < start
+    "torque_ratio=0.2:inf:0.2",
+    "torque_ratio=nan:1.0:0.2",
+    "torque_ratio=0.2:1.0:nan",
+    "torque_ratio=0.2:1.0:1e-12",  # 8e11 values: refused before any is made
+    "torque_ratio=0.2:1.0:1e-320",  # the value count overflows a float
+    "torque_ratio=nan",
+    "torque_ratio=0.2;inf",
+    "2x=0.2",
+])
+def test_bad_syntax_is_an_input_error_naming_the_grid(space: DesignSpace, text: str) -> None:
+    with pytest.raises(InputError, match="--grid"):
+        parse_grid(text, space)
+
+
+@pytest.mark.parametrize("text", ["", " , ", ","])
+def test_an_empty_grid_is_refused(space: DesignSpace, text: str) -> None:
+    with pytest.raises(InputError, match="at least one"):
+        parse_grid(text, space)
+
+
+def test_a_parameter_given_twice_is_refused(space: DesignSpace) -> None:
+    with pytest.raises(InputError, match="once") as caught:
+        parse_grid("torque_ratio=0.2,stiffness_ratio=0.5,torque_ratio=0.4", space)
+    assert "torque_ratio" in str(caught.value)
+
+
+@pytest.mark.parametrize("text", ["torque_ratio=0.2;0.2", "torque_ratio=0.6;0.2",
+                                  "torque_ratio=0.2;0.4;0.4;0.6"])
+def test_repeated_or_decreasing_values_are_refused(space: DesignSpace, text: str) -> None:
+    # They used to be accepted and the whole sweep ran, then the figure refused the axis.
+    with pytest.raises(InputError, match="strictly increasing"):
+        parse_grid(text, space)
+
+
+def test_scale_does_not_change_the_bounds_the_grid_is_checked_against() -> None:
+    arm = DesignParameter(name="arm", kind="moment_arm", entries=(("t", "j"),), low=2.0,
+                          high=4.0, scale=0.001)
+    space = DesignSpace(parameters=(arm,), equalities=(), tendon_force=1.0, source="test")
+    assert _values("arm=2:4:1", space) == [("arm", (2.0, 3.0, 4.0))]
+    with pytest.raises(InputError, match="outside"):
+        parse_grid("arm=0.003", space)
+
+
+# ---------------------------------------------------------------------------- tasks
+def test_tasks_are_the_fixed_blocks_not_all_stored_object_major() -> None:
+    spec = _spec(objects=("glass", "mug"), approaches=3, block=2)
+    pool = spec_pool(spec)
+    assert pool.offsets == (0, 3, 6)  # blocks per design and object: approaches (0, 1), (2,)
+    done = np.zeros((len(spec.designs), pool.size), dtype=bool)
+    done[1, [0, 1]] = True  # design 1, glass, block (0, 1): stored, skipped
+    done[1, 4] = True  # design 1, mug, block (0, 1) half stored: runs whole
+    done[3, :] = True  # design 3: all stored
+    tasks = [(t.obj, t.design, t.approaches) for t in sweep_tasks(spec, pool, done=done)]
+    expected = [(obj, design, block) for obj in (0, 1) for design in range(4)
+                for block in ((0, 1), (2,))
+                if design != 3 and (obj, design, block) != (0, 1, (0, 1))]
+    assert tasks == expected
+    for task in sweep_tasks(spec, pool):
+        assert task.values == tuple(spec.designs[task.design])
+
+
+# ---------------------------------------------------------------------------- score_sweep
+# Approaches stable throughout, per object and design (4 approaches per object, 6 designs):
+STABLE: dict[str, list[set[int]]] = {
+    "glass": [{2}, {0, 3}, {0, 1, 2, 3}, {0, 1, 2, 3}, set(), {1, 2}],
+    "mug": [{0, 1}, {3}, set(), {2}, {1, 3}, {0, 3}],
+    "flask": [set()] * 6,  # never stable: its normalised column is zero, not NaN
+}
+
+
+def _hand_filled_rows(spec: SweepSpec, pool: ApproachPool) -> list[tuple[Any, ...]]:
+    """Rows in the layout of result_columns, with the STABLE flags and a few misses/errors."""
+    rows = []
+    for design, values in enumerate(spec.designs.tolist()):
+        for obj, name in enumerate(pool.objects):
+            for index, approach in enumerate(pool.approaches[obj]):
+                stable = index in STABLE[name][design]
+                verdict = "stable" if stable else "unbalanced"
+                if name == "flask" and design == 0:
+                    verdict = "missed"
+                if name == "flask" and design == 1 and index == 0:
+                    verdict = "error"
+                rows.append((design, pool.offsets[obj] + index, *values, name, approach.id,
+                             verdict, int(stable), 0, 2, 3, 0.5, None, 10.0,
+                             "boom" if verdict == "error" else None))
+    return rows
+
+
+def test_score_sweep_normalises_each_object_by_its_best_design(tmp_path: Path) -> None:
+    spec = _spec(grid="torque_ratio=0.2;0.6,stiffness_ratio=0.3;0.6;1.0",
+                 objects=("glass", "mug", "flask"), approaches=4)
+    pool = spec_pool(spec)
+    assert pool.objects == ("glass", "mug", "flask") and pool.offsets == (0, 4, 8, 12)
+    rows = _hand_filled_rows(spec, pool)
+    assert len(rows[0]) == 2 + len(result_columns(spec))
+    random.Random(7).shuffle(rows)  # the store orders them; scoring must not care
+    with open_sweep_store(spec, tmp_path / "r.sqlite", resume=False) as store:
+        store.write(rows[:-1])
+        with pytest.raises(InputError, match="71 of 72"):
+            score_sweep(spec, store, pool)
+        store.write(rows[-1:])
+        scores = score_sweep(spec, store, pool)
+
+    # stable counts: glass 1 2 4 4 0 2 (best 4), mug 2 1 0 1 2 2 (best 2), flask all 0
+    assert scores.stable.tolist() == [[1, 2, 0], [2, 1, 0], [4, 0, 0], [4, 1, 0], [0, 2, 0],
+                                      [2, 2, 0]]
+    expected = np.array([[1 / 4, 2 / 2, 0], [2 / 4, 1 / 2, 0], [4 / 4, 0 / 2, 0],
+                         [4 / 4, 1 / 2, 0], [0 / 4, 2 / 2, 0], [2 / 4, 2 / 2, 0]])
+    np.testing.assert_allclose(scores.normalised, expected, rtol=0, atol=1e-15)
+    average = [(1 / 4 + 1) / 3, (1 / 2 + 1 / 2) / 3, 1 / 3, (1 + 1 / 2) / 3, 1 / 3,
+               (1 / 2 + 1) / 3]
+    np.testing.assert_allclose(scores.average, average, rtol=0, atol=1e-15)
+    # designs 3 (0.6, 0.3) and 5 (0.6, 1.0) tie at 1/2: the first in grid order wins
+    assert scores.average[3] == scores.average[5] == pytest.approx(0.5)
+    assert scores.optimum == 3
+    assert scores.best == {"torque_ratio": 0.6, "stiffness_ratio": 0.3}
+    assert scores.missed.sum() == 4 and scores.missed[0, 2] == 4
+    assert scores.errors.sum() == 1 and scores.errors[1, 2] == 1
+    summary = scores.to_dict()
+    assert summary["optimum"] == {"index": 3, "torque_ratio": 0.6, "stiffness_ratio": 0.3,
+                                  "average": 0.5}
+    assert summary["designs"][1] == {"torque_ratio": 0.2, "stiffness_ratio": 0.6,
+                                     "average": pytest.approx(1 / 3),
+                                     "stable": {"glass": 2, "mug": 1, "flask": 0}}
+
+
+def test_score_sweep_with_no_stable_grasp_at_all_is_zero_not_nan(tmp_path: Path) -> None:
+    spec = _spec(grid="torque_ratio=0.2;0.6", objects=("glass",), approaches=2)
+    pool = spec_pool(spec)
+    with open_sweep_store(spec, tmp_path / "r.sqlite", resume=False) as store:
+        store.write([(d, g, v, "glass", pool.approaches[0][g].id, "slip", 0, 0, 1, 2, 0.1,
+                      None, 5.0, None) for d, v in enumerate((0.2, 0.6)) for g in range(2)])
+        scores = score_sweep(spec, store, pool)
+    assert scores.normalised.tolist() == [[0.0], [0.0]]
+    assert scores.average.tolist() == [0.0, 0.0] and scores.optimum == 0
+
+
+# ---------------------------------------------------------------------------- running
+def test_two_local_processes_give_the_serial_rows(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    spec = _spec(block=2)  # 16 tasks
+    monkeypatch.setattr(sweep_module, "_CACHE", [])  # forked workers start cold
+    parallel = _run(spec, tmp_path / "parallel.sqlite", workers=2)
+    serial = _run(spec, tmp_path / "serial.sqlite", workers=1)
+    assert len(serial) == len(spec.designs) * 2 * 4
+    assert parallel == serial
+
+
+def _as_stored(rows: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+    """Rows as the store gives them back (NaN is NULL), so that == compares them."""
+    return [tuple(None if isinstance(v, float) and math.isnan(v) else v for v in row)
+            for row in rows]
+
+
+def test_a_tasks_rows_do_not_depend_on_what_its_worker_ran_before(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # Which tasks a worker runs, and in which order, depends on the executor and on where a
+    # run was interrupted; the rows must not (serial = processes = Dask = resumed).
+    spec = _spec(block=2)
+    pool = spec_pool(spec)
+    tasks = list(sweep_tasks(spec, pool))
+
+    def rows_in(order: list[int]) -> dict[int, list[tuple[Any, ...]]]:
+        monkeypatch.setattr(sweep_module, "_CACHE", [])  # a fresh worker
+        return {i: _as_stored(evaluate_task(tasks[i])) for i in order}
+
+    forward = rows_in(list(range(len(tasks))))
+    for order in (list(reversed(range(len(tasks)))), [5, 12, 0, *range(len(tasks))]):
+        other = rows_in(list(dict.fromkeys(order)))
+        assert [i for i in forward if other[i] != forward[i]] == [], order
+
+
+def test_resume_computes_only_the_missing_blocks(tmp_path: Path) -> None:
+    spec = _spec(block=2)  # grasp g is approach g % 4 of object g // 4: block g // 2
+    full = _run(spec, tmp_path / "full.sqlite", workers=1)
+    kept = [row for row in full if (row[0] + row[1] // 2) % 2 == 0]  # every other block
+    assert 0 < len(kept) < len(full)
+    with open_sweep_store(spec, tmp_path / "part.sqlite", resume=False) as store:
+        store.write(kept)
+    seen: list[tuple[int, int]] = []
+    with open_sweep_store(spec, tmp_path / "part.sqlite", resume=True) as store, \
+            open_executor(workers=1) as executor:
+        run = run_sweep(spec, store, executor=executor,
+                        progress=lambda done, total: seen.append((done, total)))
+        rows = list(store.iter_rows())
+    assert run.evaluations == len(full) and run.computed == len(full) - len(kept)
+    assert rows == full
+    assert seen[0] == (len(kept), len(full)) and seen[-1] == (len(full), len(full))
+    with SweepStore.open_read_only(tmp_path / "part.sqlite") as store, \
+            open_executor(workers=1) as executor:
+        again = run_sweep(spec, store, executor=executor)  # nothing left: no write
+    assert again.computed == 0
+
+
+def test_a_worker_serving_two_sweeps_in_turn_gives_each_its_own_rows(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Sweeps of the same hand, objects and pool share a worker's cache (a Dask worker serves
+    # sweep after sweep). Its design entries were keyed by the grid values alone, so a sweep of
+    # stiffness_ratio=0.2 after one of torque_ratio=0.2 reused the torque-ratio variant.
+    monkeypatch.setattr(sweep_module, "_CACHE", [])
+    first = _spec(grid="torque_ratio=0.2", objects=("glass",), approaches=4)
+    second = _spec(grid="stiffness_ratio=0.2", objects=("glass",), approaches=4)
+    assert first.pool_inputs() == second.pool_inputs()
+    _run(first, tmp_path / "first.sqlite", workers=1)
+    warm = _run(second, tmp_path / "warm.sqlite", workers=1)
+    monkeypatch.setattr(sweep_module, "_CACHE", [])
+    cold = _run(second, tmp_path / "cold.sqlite", workers=1)
+    assert warm == cold
