@@ -206,6 +206,9 @@ def test_keyboard_interrupt_stops_running_processes_without_waiting() -> None:
             processes = list(executor._processes.values())  # type: ignore[attr-defined]
             raise KeyboardInterrupt
     assert time.monotonic() - start < 10
+    settle = time.monotonic() + 5.0  # the pool's manager thread marks the killed tasks broken
+    while not all(f.done() for f in futures) and time.monotonic() < settle:
+        time.sleep(0.05)
     assert all(f.done() for f in futures)
     assert not any(p.is_alive() for p in processes)
 

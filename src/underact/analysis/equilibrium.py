@@ -8,16 +8,23 @@ from typing import Literal
 from underact.analysis.actuation import ActuationMode
 from underact.analysis.problem import (
     DEFAULT_FRICTION_EDGES,
+    EquilibriumBatch,
     EquilibriumProblem,
+    build_equilibrium_batch,
     build_equilibrium_problem,
-    build_equilibrium_problems,
 )
-from underact.analysis.result import EquilibriumResult, Verdict, build_result, build_results
+from underact.analysis.result import (
+    EquilibriumResult,
+    Verdict,
+    build_batch_results,
+    build_result,
+)
 from underact.exceptions import SolverError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.solvers import DEFAULT_BACKEND, QPBackend, QPSolution, make_backend
-from underact.solvers.presolve import solve_many_with_presolve, solve_with_presolve
+from underact.solvers.batch import QPBatchSolution
+from underact.solvers.presolve import solve_batch_with_presolve, solve_with_presolve
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 
 __all__ = ["analyze_grasp", "analyze_grasps", "solve_equilibrium_problem"]
@@ -66,12 +73,12 @@ def _solve(problem: EquilibriumProblem, solver: QPBackend) -> QPSolution:
                           f"{err}") from err
 
 
-def _solve_many(problems: list[EquilibriumProblem], solver: QPBackend) -> list[QPSolution]:
+def _solve_batch(batch: EquilibriumBatch, solver: QPBackend) -> QPBatchSolution:
     try:
-        return solve_many_with_presolve(solver, [p.qp for p in problems])
+        return solve_batch_with_presolve(solver, batch.qp)
     except Exception as err:  # any crash inside a backend is a SolverError, chained
-        raise SolverError(f"backend {solver.name!r} crashed on a batch of {len(problems)} "
-                          f"grasps (first {problems[0].grasp_id!r}): {err}") from err
+        raise SolverError(f"backend {solver.name!r} crashed on a batch of {batch.qp.size} "
+                          f"grasps (first {batch.problems[0].grasp_id!r}): {err}") from err
 
 
 def _check_answered(result: EquilibriumResult, on_failure: OnFailure) -> None:
@@ -130,11 +137,10 @@ def analyze_grasps(
     results: list[EquilibriumResult] = []
     pending = list(grasps)
     for start in range(0, len(pending), chunk_size):
-        problems = build_equilibrium_problems(
+        batch = build_equilibrium_batch(
             hand, pending[start:start + chunk_size], actuation=actuation,
             friction_edges=friction_edges, tolerances=tolerances)
-        solutions = _solve_many(problems, solver)
-        for result in build_results(problems, solutions):
+        for result in build_batch_results(batch, _solve_batch(batch, solver)):
             _check_answered(result, on_failure)
             results.append(result)
             if progress is not None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,10 +40,12 @@ from underact.mechanics import ContactMaps, build_contact_maps
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand, HandKinematics, KinematicsBatch
 from underact.solvers.base import NonnegativeQP
+from underact.solvers.batch import QPBatch, make_trusted_constructor
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
 from underact.typed import BoolArray, FloatArray, IntArray
 
-__all__ = ["EquilibriumProblem", "VariableLayout", "assemble_equilibrium_problem",
+__all__ = ["EquilibriumBatch", "EquilibriumProblem", "VariableLayout",
+           "assemble_equilibrium_problem", "build_equilibrium_batch",
            "build_equilibrium_problem", "build_equilibrium_problems"]
 
 DEFAULT_FRICTION_EDGES = 8
@@ -127,6 +130,99 @@ class EquilibriumProblem:
         return int(self.joint_row_length.shape[0])
 
 
+# the batch builder checks a whole chunk at once; its per-grasp problems skip __init__'s detour
+_new_problem = make_trusted_constructor(EquilibriumProblem)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class BatchColumns:
+    """Where the blocks of x sit in a batch's padded (B, W) variable array.
+
+    Attributes
+    ----------
+    generator_grasp, generator_column
+        (g,) int: grasp (row) and column of each generator's amplitude β.
+    limit_grasp, limit_column
+        (L,) int: grasp and column of each limit reaction λ.
+    actuator
+        Columns of the free actuator forces a', the same in every grasp of a batch.
+    """
+
+    generator_grasp: IntArray
+    generator_column: IntArray
+    limit_grasp: IntArray
+    limit_column: IntArray
+    actuator: slice
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EquilibriumBatch:
+    """The problems of B grasps of one hand and actuation, with their stacked arrays.
+
+    Generators are grouped by contact, contacts by grasp, limit reactions by grasp, so grasp
+    b's part of each stacked array is a contiguous slice.
+
+    Attributes
+    ----------
+    problems
+        (B,) the per-grasp problems (their arrays are views of the stacked ones).
+    qp
+        The B scaled QPs, padded and packed.
+    columns
+        Where β, λ and a' sit in the padded variable array.
+    generators
+        (g, 6) float, world: cone generators of every contact [force; moment about the point].
+    objective_rows
+        (g, 6) float: each generator's column of its grasp's objective matrix, i.e. its grasp
+        map column over F (force rows [N/N], torque rows over ρ).
+    generator_contact
+        (g,) int, non-decreasing: contact (index into the stacked contacts) of each generator.
+    contact_start
+        (B + 1,) int: grasp b owns contacts ``contact_start[b]:contact_start[b + 1]``.
+    contact_normals
+        (k, 3) float, unit, world.
+    rhos
+        (B,) float, [m]: torque scaling lengths.
+    actuation_scale
+        (B,) float, F [N].
+    limit_joint, limit_sign
+        (L,) int / float: joint and +1 (lower) / −1 (upper) of each limit reaction.
+    """
+
+    problems: tuple[EquilibriumProblem, ...]
+    qp: QPBatch
+    columns: BatchColumns
+    generators: FloatArray
+    objective_rows: FloatArray
+    generator_contact: IntArray
+    contact_start: IntArray
+    contact_normals: FloatArray
+    rhos: FloatArray
+    actuation_scale: FloatArray
+    limit_joint: IntArray
+    limit_sign: FloatArray
+
+    @classmethod
+    def of_problem(cls, problem: EquilibriumProblem) -> EquilibriumBatch:
+        """A batch of one problem (e.g. one a user built or changed)."""
+        layout = problem.layout
+        g, limits = problem.generators.shape[0], problem.limit_joint.shape[0]
+        columns = BatchColumns(
+            generator_grasp=np.zeros(g, dtype=np.intp),
+            generator_column=np.arange(layout.beta.start, layout.beta.stop),
+            limit_grasp=np.zeros(limits, dtype=np.intp),
+            limit_column=np.arange(layout.limit.start, layout.limit.stop),
+            actuator=layout.actuator)
+        return cls(problems=(problem,), qp=QPBatch.stack([problem.qp]), columns=columns,
+                   generators=problem.generators,
+                   objective_rows=problem.qp.objective_matrix[:, layout.beta].T,
+                   generator_contact=problem.contact_index,
+                   contact_start=np.array([0, problem.contact_points.shape[0]]),
+                   contact_normals=problem.contact_normals, rhos=np.array([problem.rho]),
+                   actuation_scale=np.array([problem.actuation_scale]),
+                   limit_joint=problem.limit_joint, limit_sign=problem.limit_sign)
+
+
 def build_equilibrium_problem(
     hand: Hand,
     grasp: Grasp,
@@ -167,6 +263,30 @@ def build_equilibrium_problems(
     """
     if not grasps:
         return []
+    return list(build_equilibrium_batch(hand, grasps, actuation=actuation,
+                                        friction_edges=friction_edges,
+                                        tolerances=tolerances).problems)
+
+
+def build_equilibrium_batch(
+    hand: Hand,
+    grasps: Sequence[Grasp],
+    *,
+    actuation: ActuationMode,
+    friction_edges: int = DEFAULT_FRICTION_EDGES,
+    tolerances: Tolerances = DEFAULT_TOLERANCES,
+) -> EquilibriumBatch:
+    """:func:`build_equilibrium_problems`, keeping the stacked arrays for batch solves.
+
+    Raises
+    ------
+    ModelError
+        Unknown joint, body or actuator names.
+    ProblemDefinitionError
+        Inconsistent actuation (bounds, zero actuation), bad contacts, or no grasps.
+    """
+    if not grasps:
+        raise ProblemDefinitionError("an equilibrium batch needs at least one grasp")
     kinematics = hand.grasp_kinematics(grasps, limit_tolerance=tolerances.limit_contact)
     parts = [_GraspPart.of(g) for g in grasps]
     blocks = build_actuation_blocks(actuation, hand.actuator_names, hand.actuation.tendon_ratio)
@@ -209,7 +329,7 @@ def assemble_equilibrium_problem(
     context = _HandContext(np.asarray(is_slide, dtype=bool), tendon_ratio,
                            (joint_names, tendon_names, actuator_names), tolerances)
     return _assemble([part], KinematicsBatch.stack([kinematics]), blocks, context,
-                     friction_edges)[0]
+                     friction_edges).problems[0]
 
 
 @dataclass(frozen=True, slots=True)
@@ -222,9 +342,11 @@ class _HandContext:
     tolerances: Tolerances
 
 
-@dataclass(frozen=True, slots=True)
-class _GraspPart:
-    """The grasp fields the assembly reads, as arrays (from a Grasp or from raw inputs)."""
+class _GraspPart(NamedTuple):
+    """The grasp fields the assembly reads, as arrays (from a Grasp or from raw inputs).
+
+    A named tuple: made once per grasp in the batch loop, where a frozen dataclass costs 3×.
+    """
 
     id: str
     bodies: tuple[str, ...]
@@ -237,14 +359,15 @@ class _GraspPart:
 
     @classmethod
     def of(cls, grasp: Grasp) -> _GraspPart:
+        obj = grasp.object
         return cls(grasp.id, grasp.contact_bodies, grasp.contact_points,
                    grasp.contact_normals, grasp.contact_mu, grasp.contact_torsional_mu,
-                   grasp.object.center_of_mass, grasp.object.rho)
+                   obj.center_of_mass, obj.rho)
 
 
 def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
               blocks: ActuationBlocks, context: _HandContext,
-              friction_edges: int) -> list[EquilibriumProblem]:
+              friction_edges: int) -> EquilibriumBatch:
     """The QPs of a batch of grasps of one hand (module docstring), built as stacked tensors."""
     counts = np.array([p.points.shape[0] for p in parts])
     if not counts.all():
@@ -278,22 +401,33 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
     equality *= row_scale[:, :, None]
     rhs *= row_scale
     objective = np.zeros((len(parts), 6, layout.width))
-    objective[owner, :, layout.prefix + local] = (maps.grasp_map / scale[owner]).T
+    objective_rows = maps.grasp_map.T / scale[owner][:, None]  # (g, 6)
+    objective[owner, :, layout.prefix + local] = objective_rows
     for name, tensor in (("objective", objective), ("equality", equality), ("rhs", rhs)):
         if not np.isfinite(tensor.sum()):  # one scan per chunk; the QPs then skip theirs
             raise ProblemDefinitionError(f"the {name} of this batch contains NaN or inf "
                                          "(a non-finite joint value, point or tension?)")
+    tolerances = context.tolerances
+    qp = QPBatch.of(objective=objective, equality=equality, rhs=rhs,
+                    widths=layout.prefix + layout.betas + layout.limits,
+                    feasibility_tol=tolerances.feasibility_rel,
+                    certificate_bound=tolerances.certificate_force_ratio * scale,
+                    check_finite=False)
+    columns = BatchColumns(
+        generator_grasp=owner, generator_column=layout.prefix + local,
+        limit_grasp=limits.grasp,
+        limit_column=layout.prefix + layout.betas[limits.grasp] + limits.index,
+        actuator=slice(0, layout.num_free))
     local_contact = maps.contact_index - contact_start[owner]  # contact index within its grasp
-    contact_at, generator_at = contact_start.tolist(), generator_start.tolist()
-    limit_at, scales = limits.start.tolist(), scale.tolist()  # Python ints: cheap per grasp
-    return [
-        _problem(part, b, maps, local_contact, equality, rhs, objective, blocks, context,
-                 layout, limits,
-                 slice(contact_at[b], contact_at[b + 1]),
-                 slice(generator_at[b], generator_at[b + 1]),
-                 slice(limit_at[b], limit_at[b + 1]), scales[b], row_length[b])
-        for b, part in enumerate(parts)
-    ]
+    problems = _problems(parts, qp, maps, local_contact, blocks, context, layout, limits,
+                         (contact_start, generator_start, scale, row_length))
+    return EquilibriumBatch(problems=problems, qp=qp, columns=columns,
+                            generators=maps.generators, objective_rows=objective_rows,
+                            generator_contact=maps.contact_index,
+                            contact_start=contact_start, contact_normals=maps.normals,
+                            rhos=rhos,
+                            actuation_scale=scale, limit_joint=limits.joint,
+                            limit_sign=limits.sign)
 
 
 def _reject_trivial(parts: Sequence[_GraspPart], blocks: ActuationBlocks,
@@ -387,31 +521,35 @@ def _equality_rows(kinematics: KinematicsBatch, maps: ContactMaps,
     return equality, rhs
 
 
-def _problem(part: _GraspPart, b: int, maps: ContactMaps, local_contact: IntArray,
-             equality: FloatArray,
-             rhs: FloatArray, objective: FloatArray, blocks: ActuationBlocks,
-             context: _HandContext, layout: _BatchLayout, limits: _LimitColumns,
-             contacts: slice, columns: slice, reactions: slice, scale: float,
-             row_length: FloatArray) -> EquilibriumProblem:
-    """Grasp b's problem, copied out of the batch tensors and trimmed to its own columns."""
-    own = layout.of_grasp(b)
-    width = own.limit.stop
-    tolerances = context.tolerances
-    # copies of the padded tensors (a view would keep the whole padded batch alive); the other
-    # arrays are views of unpadded batch arrays, which cost no more memory than copies
-    qp = NonnegativeQP(objective_matrix=objective[b, :, :width].copy(),
-                       equality_matrix=equality[b, :, :width].copy(), equality_rhs=rhs[b].copy(),
-                       feasibility_tol=tolerances.feasibility_rel,
-                       certificate_bound=tolerances.certificate_force_ratio * scale,
-                       check_finite=False)
+def _problems(parts: Sequence[_GraspPart], qp: QPBatch, maps: ContactMaps,
+              local_contact: IntArray, blocks: ActuationBlocks, context: _HandContext,
+              layout: _BatchLayout, limits: _LimitColumns,
+              starts: tuple[IntArray, IntArray, FloatArray, FloatArray],
+              ) -> tuple[EquilibriumProblem, ...]:
+    """Each grasp's problem: its QP from the batch, the other arrays views of batch arrays.
+
+    The views cost no more memory than copies: every batch array they point into is unpadded.
+    """
+    contact_start, generator_start, scale, row_length = starts
+    contact_at, generator_at = contact_start.tolist(), generator_start.tolist()
+    limit_at, scales = limits.start.tolist(), scale.tolist()  # Python ints: cheap per grasp
     joint_names, tendon_names, actuator_names = context.names
-    return EquilibriumProblem(
-        grasp_id=part.id, qp=qp, mode=blocks.mode, actuation_scale=scale,
-        joint_row_length=row_length, layout=own, actuator_offset=blocks.offset,
-        tendon_ratio=context.tendon_ratio, limit_joint=limits.joint[reactions],
-        limit_sign=limits.sign[reactions], generators=maps.generators[columns],
-        contact_index=local_contact[columns],
-        contact_points=part.points, contact_normals=maps.normals[contacts],
-        object_center=part.center, rho=part.rho,
-        contact_bodies=part.bodies, joint_names=joint_names, tendon_names=tendon_names,
-        actuator_names=actuator_names, tolerances=tolerances)
+    layouts: dict[tuple[int, int], VariableLayout] = {}  # frozen: grasps of equal sizes share
+    problems = []
+    for b, part in enumerate(parts):
+        sizes = (layout.beta_counts[b], layout.limit_counts[b])
+        own = layouts.get(sizes)
+        if own is None:
+            own = layouts[sizes] = layout.of_grasp(b)
+        g0, g1, r0, r1 = generator_at[b], generator_at[b + 1], limit_at[b], limit_at[b + 1]
+        problems.append(_new_problem(
+            grasp_id=part.id, qp=qp.problems[b], mode=blocks.mode, actuation_scale=scales[b],
+            joint_row_length=row_length[b], layout=own, actuator_offset=blocks.offset,
+            tendon_ratio=context.tendon_ratio, limit_joint=limits.joint[r0:r1],
+            limit_sign=limits.sign[r0:r1], generators=maps.generators[g0:g1],
+            contact_index=local_contact[g0:g1], contact_points=part.points,
+            contact_normals=maps.normals[contact_at[b]:contact_at[b + 1]],
+            object_center=part.center, rho=part.rho, contact_bodies=part.bodies,
+            joint_names=joint_names, tendon_names=tendon_names,
+            actuator_names=actuator_names, tolerances=context.tolerances))
+    return tuple(problems)

@@ -20,21 +20,27 @@ from typing import Any
 
 import numpy as np
 
-from underact.analysis.problem import EquilibriumProblem
-from underact.mechanics.vec import cross
+from underact.analysis.problem import EquilibriumBatch, EquilibriumProblem
 from underact.solvers.base import (
     QPSolution,
     SolverReport,
     SolverStatus,
-    accepts_certificate,
-    certificate_strength,
     certified_bound,
     equality_violation,
 )
+from underact.solvers.batch import (
+    QPBatch,
+    QPBatchSolution,
+    batch_accepts_certificates,
+    batch_certificate_strengths,
+    batch_equality_violations,
+    column_mask,
+    make_trusted_constructor,
+)
 from underact.typed import FloatArray, IntArray
 
-__all__ = ["EquilibriumResiduals", "EquilibriumResult", "Verdict", "build_result",
-           "build_results"]
+__all__ = ["EquilibriumResiduals", "EquilibriumResult", "Verdict", "build_batch_results",
+           "build_result", "build_results"]
 
 
 class Verdict(StrEnum):
@@ -224,35 +230,53 @@ def build_result(problem: EquilibriumProblem, solution: QPSolution) -> Equilibri
 
 def build_results(problems: Sequence[EquilibriumProblem],
                   solutions: Sequence[QPSolution]) -> list[EquilibriumResult]:
-    """:func:`build_result` for many grasps, the per-contact algebra on stacked arrays."""
-    checked = [_verified(p, s) for p, s in zip(problems, solutions, strict=True)]
-    solutions = [solution for solution, _ in checked]
-    xs = [s.x if s.report.status is SolverStatus.OPTIMAL else np.full(p.qp.num_variables, np.nan)
-          for p, s in zip(problems, solutions, strict=True)]
-    contacts = _ContactOutcome.of(problems, xs)
-    starts, norms = contacts.contact_start.tolist(), contacts.wrench_norm.tolist()
+    """:func:`build_result` for many grasps (each problem may come from anywhere)."""
     results = []
-    for b, (problem, solution, x) in enumerate(zip(problems, solutions, xs, strict=True)):
-        margin, bound = checked[b][1]
-        verdict = _verdict(problem, solution, norms[b])
-        results.append(_result(problem, solution, verdict, x, (margin, bound), contacts, b,
-                               slice(starts[b], starts[b + 1]), norms[b]))
+    for problem, solution in zip(problems, solutions, strict=True):
+        batch = EquilibriumBatch.of_problem(problem)
+        results.extend(build_batch_results(batch, QPBatchSolution.stack(batch.qp, [solution])))
     return results
 
 
-def _verdict(problem: EquilibriumProblem, solution: QPSolution, norm: float) -> Verdict:
-    """The verdict of one verified solution.
+def build_batch_results(batch: EquilibriumBatch,
+                        solution: QPBatchSolution) -> list[EquilibriumResult]:
+    """:func:`build_result` for a batch, the checks and the per-contact algebra vectorised."""
+    solution, margins, bounds = _verified(batch.qp, solution)
+    statuses = [report.status for report in solution.reports]
+    contacts = _ContactOutcome.of(batch, solution.x)
+    tolerances = batch.problems[0].tolerances
+    stable = (contacts.wrench_norm <= tolerances.stable_wrench_rel * batch.actuation_scale)
+    verdicts = [(Verdict.STABLE if calm else Verdict.UNBALANCED) if status is _OPTIMAL
+                else Verdict.SLIP if status is _INFEASIBLE else Verdict.INDETERMINATE
+                for status, calm in zip(statuses, stable.tolist(), strict=True)]
+    actuators, tendons, limits = _actuation_outcome(batch, solution.x)
+    starts, norms = contacts.contact_start.tolist(), contacts.wrench_norm.tolist()
+    results = []
+    # list(array) makes the row views at C speed: grasp b's rows are 1-D views of batch arrays
+    for b, (problem, report, n, x, nu, y, a, t, limit, force, torque) in enumerate(zip(
+            batch.problems, solution.reports, batch.qp.widths.tolist(), list(solution.x),
+            list(solution.multipliers), list(solution.certificate), list(actuators),
+            list(tendons), list(limits), list(contacts.residual_force),
+            list(contacts.residual_torque), strict=True)):
+        own = slice(starts[b], starts[b + 1])
+        results.append(_new_result(
+            grasp_id=problem.grasp_id, verdict=verdicts[b], solver=report,
+            contact_bodies=problem.contact_bodies, contact_forces=contacts.forces[own],
+            normal_forces=contacts.normal[own], tangential_forces=contacts.tangential[own],
+            torsional_moments=contacts.torsion[own],
+            actuator_names=problem.actuator_names, actuator_forces=a,
+            tendon_names=problem.tendon_names, tendon_tensions=t,
+            joint_names=problem.joint_names, limit_torques=limit, residual_force=force,
+            residual_torque=torque, residual_norm=norms[b],
+            actuation_scale=problem.actuation_scale, objective=norms[b] ** 2,
+            infeasibility_margin=margins[b], certified_force_bound=bounds[b], x=x[:n],
+            multipliers=nu, certificate=y, problem=problem))
+    return results
 
-    ``norm`` [N] is the residual wrench ``sqrt(|f|² + |τ/ρ|²)`` of the contact forces, i.e.
-    ``|M x|·F`` of the scaled problem.
-    """
-    status = solution.report.status
-    if status is SolverStatus.OPTIMAL:
-        threshold = problem.tolerances.stable_wrench_rel * problem.actuation_scale
-        return Verdict.STABLE if norm <= threshold else Verdict.UNBALANCED
-    if status is SolverStatus.INFEASIBLE:
-        return Verdict.SLIP
-    return Verdict.INDETERMINATE
+
+_OPTIMAL, _INFEASIBLE = SolverStatus.OPTIMAL, SolverStatus.INFEASIBLE
+# every field is computed above from checked batch data; skip the frozen __init__'s detour
+_new_result = make_trusted_constructor(EquilibriumResult)
 
 
 @dataclass(frozen=True, slots=True)
@@ -265,92 +289,144 @@ class _ContactOutcome:
     torsion: FloatArray  # (K,) [N·m]
     residual_force: FloatArray  # (B, 3) [N], world
     residual_torque: FloatArray  # (B, 3) [N·m], world, about each object's centre
-    wrench_norm: FloatArray  # (B,) [N], sqrt(|f|² + |τ/ρ|²)
+    wrench_norm: FloatArray  # (B,) [N], sqrt(|f|² + |τ/ρ|²) = |M x|·F
     contact_start: IntArray  # (B + 1,)
 
     @classmethod
-    def of(cls, problems: Sequence[EquilibriumProblem],
-           xs: Sequence[FloatArray]) -> _ContactOutcome:
-        counts = np.array([p.contact_points.shape[0] for p in problems])
-        contact_start = np.concatenate(([0], np.cumsum(counts)))
-        index = np.concatenate([p.contact_index + contact_start[b]
-                                for b, p in enumerate(problems)])
-        beta = np.concatenate([x[p.layout.beta] for p, x in zip(problems, xs, strict=True)])
-        generators = np.concatenate([p.generators for p in problems])
-        wrenches = np.add.reduceat(beta[:, None] * generators,
-                                   np.searchsorted(index, np.arange(contact_start[-1])), axis=0)
+    def of(cls, batch: EquilibriumBatch, x: FloatArray) -> _ContactOutcome:
+        """From the padded (B, W) variables (NaN rows for grasps without forces)."""
+        columns, contact_start = batch.columns, batch.contact_start
+        beta = x[columns.generator_grasp, columns.generator_column][:, None]
+        first = np.searchsorted(batch.generator_contact, np.arange(contact_start[-1]))
+        wrenches = np.add.reduceat(beta * batch.generators, first, axis=0)
         forces, moments = wrenches[:, :3], wrenches[:, 3:]
-        normals = np.concatenate([p.contact_normals for p in problems])
-        arms = (np.concatenate([p.contact_points for p in problems])
-                - np.repeat(np.array([p.object_center for p in problems]), counts, axis=0))
+        normals = batch.contact_normals
         normal = np.einsum("ki,ki->k", forces, normals)
-        torque = cross(arms, forces) + moments
-        residual_force = np.add.reduceat(forces, contact_start[:-1], axis=0)
-        residual_torque = np.add.reduceat(torque, contact_start[:-1], axis=0)
-        rho = np.array([p.rho for p in problems])
-        norm = np.sqrt(np.einsum("bi,bi->b", residual_force, residual_force)
-                       + np.einsum("bi,bi->b", residual_torque, residual_torque) / rho**2)
+        # the objective rows are the grasp map over F, so F Σ β M_g = G β = [f; τ/ρ] about the
+        # object centre; summed generator by generator, over each grasp's own only
+        wrench = (np.add.reduceat(beta * batch.objective_rows, first[contact_start[:-1]], axis=0)
+                  * batch.actuation_scale[:, None])
         return cls(forces=forces, normal=normal, tangential=forces - normal[:, None] * normals,
                    torsion=np.einsum("ki,ki->k", moments, normals),
-                   residual_force=residual_force, residual_torque=residual_torque,
-                   wrench_norm=norm, contact_start=contact_start)
+                   residual_force=wrench[:, :3],
+                   residual_torque=wrench[:, 3:] * batch.rhos[:, None],
+                   wrench_norm=np.sqrt(np.einsum("bp,bp->b", wrench, wrench)),
+                   contact_start=contact_start)
 
 
-def _verified(problem: EquilibriumProblem,
-              solution: QPSolution) -> tuple[QPSolution, tuple[float, float]]:
-    """Downgrade a claim that does not survive an independent check to NUMERICAL_ERROR.
+def _actuation_outcome(batch: EquilibriumBatch,
+                       x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Actuator forces, tendon tensions and limit reactions of every grasp of a batch.
 
-    Returns the (possibly downgraded) solution and, for a verified infeasibility, the Farkas
-    margin and certified force bound (else zeros).
+    Returns (B, n_actuator) forces a [N], (B, n_tendon) tensions δ = R a [N] and (B, nv)
+    limit reactions [N·m | N] (+ pushes towards larger q).
     """
-    qp, report = problem.qp, solution.report
-    reason = ""
-    proof = (0.0, 0.0)
-    if report.status is SolverStatus.OPTIMAL:
-        x = solution.x
-        if x.shape != (qp.num_variables,) or not math.isfinite(float(x.sum())):
-            reason = "optimal claim without a finite solution vector"
-        elif x.size and float(x.min()) < -qp.feasibility_tol:
-            reason = "optimal claim with negative amplitudes"
-        elif equality_violation(qp, x) > qp.feasibility_tol:
-            reason = "optimal claim that violates joint equilibrium"
-    elif report.status is SolverStatus.INFEASIBLE:
-        proof = certificate_strength(qp, solution.certificate)
-        if not accepts_certificate(qp, *proof):
-            reason = "infeasible claim without a verified Farkas certificate"
-            proof = (0.0, 0.0)
-    if not reason:
-        return solution, proof
-    rejected = replace(report, status=SolverStatus.NUMERICAL_ERROR,
-                       message=f"{reason} (backend said {report.status.value}). {report.message}"
-                       .strip())
-    return QPSolution.failed(qp, rejected), (0.0, 0.0)
+    first = batch.problems[0]  # one hand and one actuation per batch
+    size, nv = x.shape[0], first.num_joints
+    if first.mode != "given":
+        actuators = first.actuator_offset + x[:, batch.columns.actuator]
+    else:
+        actuators = np.tile(first.actuator_offset, (size, 1))
+    columns = batch.columns
+    limits = np.bincount(columns.limit_grasp * nv + batch.limit_joint,
+                         weights=batch.limit_sign * x[columns.limit_grasp, columns.limit_column],
+                         minlength=size * nv).astype(float).reshape(size, nv)
+    # δ_t = Σ_k R_tk a_k, summed per grasp in a fixed order (a matmul's order may depend on B)
+    tendons = (actuators[:, None, :] * first.tendon_ratio[None, :, :]).sum(axis=2)
+    return actuators, tendons, limits
 
 
-def _result(problem: EquilibriumProblem, solution: QPSolution, verdict: Verdict,
-            x: FloatArray, proof: tuple[float, float], contacts: _ContactOutcome, b: int,
-            own: slice, wrench_norm: float) -> EquilibriumResult:
-    layout = problem.layout
-    margin, bound = proof
-    actuators = problem.actuator_offset + x[layout.actuator] if problem.mode != "given" else \
-        problem.actuator_offset.copy()
-    limits = np.zeros(problem.num_joints) if not problem.limit_joint.size else np.bincount(
-        problem.limit_joint, weights=problem.limit_sign * x[layout.limit],
-        minlength=problem.num_joints).astype(float)
-    residual_force = contacts.residual_force[b]
-    residual_torque = contacts.residual_torque[b]
-    return EquilibriumResult(
-        grasp_id=problem.grasp_id, verdict=verdict, solver=solution.report,
-        contact_bodies=problem.contact_bodies, contact_forces=contacts.forces[own],
-        normal_forces=contacts.normal[own], tangential_forces=contacts.tangential[own],
-        torsional_moments=contacts.torsion[own],
-        actuator_names=problem.actuator_names, actuator_forces=actuators,
-        tendon_names=problem.tendon_names, tendon_tensions=problem.tendon_ratio @ actuators,
-        joint_names=problem.joint_names, limit_torques=limits,
-        residual_force=residual_force, residual_torque=residual_torque,
-        residual_norm=wrench_norm, actuation_scale=problem.actuation_scale,
-        objective=wrench_norm**2, infeasibility_margin=margin, certified_force_bound=bound, x=x,
-        multipliers=solution.multipliers, certificate=solution.certificate, problem=problem)
+def _verified(qp: QPBatch, solution: QPBatchSolution,
+              ) -> tuple[QPBatchSolution, list[float], list[float]]:
+    """Downgrade each claim that does not survive an independent check to NUMERICAL_ERROR.
+
+    Returns the (possibly downgraded) solutions and, for each verified infeasibility, the
+    Farkas margin and certified force bound (else zeros).
+    """
+    statuses = [report.status for report in solution.reports]
+    finite, lowest, violation = _solution_measures(qp, solution.x, statuses)
+    margins, bounds, proven = _certificate_measures(qp, solution.certificate, statuses)
+    reasons = [""] * len(statuses)
+    for b, (status, tol) in enumerate(zip(statuses, qp.feasibility_tol.tolist(), strict=True)):
+        if status is _OPTIMAL:
+            reasons[b] = ("optimal claim without a finite solution vector" if not finite[b]
+                          else "optimal claim with negative amplitudes" if lowest[b] < -tol
+                          else "optimal claim that violates joint equilibrium"
+                          if violation[b] > tol else "")
+        elif status is _INFEASIBLE and not proven[b]:
+            reasons[b] = "infeasible claim without a verified Farkas certificate"
+        if status is not _INFEASIBLE or reasons[b]:
+            margins[b] = bounds[b] = 0.0
+    if any(reasons):
+        solution = _downgraded(qp, solution, reasons)
+        statuses = [report.status for report in solution.reports]
+    return _without_stray_x(qp, solution, statuses), margins, bounds
+
+
+def _without_stray_x(qp: QPBatch, solution: QPBatchSolution,
+                     statuses: list[SolverStatus]) -> QPBatchSolution:
+    """``solution`` with NaN x wherever no optimum is claimed (whatever the backend left)."""
+    rows = [b for b, status in enumerate(statuses) if status is not _OPTIMAL]
+    if not rows:
+        return solution
+    stray = column_mask(qp.widths, solution.x.shape[1])
+    stray[[b for b, status in enumerate(statuses) if status is _OPTIMAL]] = False
+    if np.isnan(solution.x[stray]).all():
+        return solution
+    x = solution.x.copy()
+    x[stray] = np.nan
+    return replace(solution, x=x)
+
+
+def _solution_measures(qp: QPBatch, x: FloatArray, statuses: list[SolverStatus],
+                       ) -> tuple[list[bool], list[float], list[float]]:
+    """Per problem: is x finite, ``min(x, 0)`` and ``max|Ax − b|``.
+
+    Problems without an optimality claim get placeholders. One problem is measured with the
+    scalar definitions of :mod:`underact.solvers.base`, a batch with their vectorised forms
+    (:mod:`underact.solvers.batch`), which cost less per problem but more per call.
+    """
+    size = len(statuses)
+    if _OPTIMAL not in statuses:
+        return [True] * size, [0.0] * size, [0.0] * size
+    if size == 1:
+        own = x[0, :int(qp.widths[0])]
+        if not math.isfinite(float(own.sum())):
+            return [False], [0.0], [0.0]
+        return [True], [float(own.min(initial=0.0))], [equality_violation(qp.problems[0], own)]
+    finite = np.isfinite(x.sum(axis=1))
+    if not finite.all():
+        x = np.where(finite[:, None], x, 0.0)
+    return (finite.tolist(), x.min(axis=1, initial=0.0).tolist(),
+            batch_equality_violations(qp, x).tolist())
+
+
+def _certificate_measures(qp: QPBatch, y: FloatArray, statuses: list[SolverStatus],
+                          ) -> tuple[list[float], list[float], list[bool]]:
+    """Per problem: Farkas margin, certified bound and acceptance of its certificate."""
+    size = len(statuses)
+    if _INFEASIBLE not in statuses:
+        return [0.0] * size, [0.0] * size, [False] * size
+    # the batch form for one problem too: the reported margin and bound of a grasp are then
+    # the same to the last bit whatever batch it came in (its sums run over its own rows only)
+    margins, bounds = batch_certificate_strengths(qp, y)
+    return (margins.tolist(), bounds.tolist(),
+            batch_accepts_certificates(qp, margins, bounds).tolist())
+
+
+def _downgraded(qp: QPBatch, solution: QPBatchSolution, reasons: list[str]) -> QPBatchSolution:
+    """``solution`` with the claims that have a reason replaced by failed solutions."""
+    reports = list(solution.reports)
+    x, nu, y = solution.x.copy(), solution.multipliers.copy(), solution.certificate.copy()
+    for b, reason in enumerate(reasons):
+        if not reason:
+            continue
+        report = reports[b]
+        reports[b] = replace(report, status=SolverStatus.NUMERICAL_ERROR,
+                             message=f"{reason} (backend said {report.status.value}). "
+                                     f"{report.message}".strip())
+        x[b, :int(qp.widths[b])], nu[b], y[b] = np.nan, np.nan, np.nan
+    return QPBatchSolution(reports=tuple(reports), x=x, multipliers=nu, certificate=y)
 
 
 def _compute_residuals(result: EquilibriumResult) -> EquilibriumResiduals:

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from underact.mechanics.cones import build_contact_generators
+import numpy as np
+
+from underact.mechanics.cones import build_generator_candidates
 from underact.mechanics.frames import compute_contact_frames
-from underact.mechanics.wrench import build_grasp_map, build_hand_map
+from underact.mechanics.wrench import build_grasp_rows, build_hand_rows
 from underact.typed import FloatArray, IntArray
 
 __all__ = ["ContactMaps", "build_contact_maps"]
@@ -31,9 +33,10 @@ class ContactMaps:
     contact_index
         (g,) int, non-decreasing: contact of each generator.
     grasp_map
-        (6, g) float: object wrench per unit amplitude, torque rows over ρ [N].
+        (6, g) float: object wrench per unit amplitude, torque rows over ρ [N] (the
+        transpose of a C-contiguous (g, 6) array).
     hand_map
-        (nv, g) float: joint torque ``J_cᵀ g`` per unit amplitude [N·m | N].
+        (nv, g) float: joint torque ``J_cᵀ g`` per unit amplitude [N·m | N] (likewise).
     """
 
     normals: FloatArray
@@ -65,8 +68,18 @@ def build_contact_maps(*, normals: FloatArray, points: FloatArray, mu: FloatArra
         Friction polygon edges.
     """
     frames = compute_contact_frames(normals)
-    generators, index = build_contact_generators(frames, mu, torsional_mu, num_edges=num_edges)
-    grasp_map = build_grasp_map(generators, points[index], object_centers[index], rhos[index])
-    hand_map = build_hand_map(generators, index, jacobians)
+    candidates, keep = build_generator_candidates(frames, mu, torsional_mu,
+                                                  num_edges=num_edges)
+    k, width, _ = candidates.shape
+    grasp_rows = build_grasp_rows(candidates, points[:, None, :], object_centers[:, None, :],
+                                  rhos[:, None])
+    hand_rows = build_hand_rows(candidates, jacobians)
+    index = np.repeat(np.arange(k, dtype=np.intp), width)
+    if keep is None:
+        generators = candidates.reshape(k * width, 6)
+        grasp_rows, hand_rows = grasp_rows.reshape(k * width, 6), hand_rows.reshape(k * width, -1)
+    else:
+        generators, index = candidates[keep], index[keep.ravel()]
+        grasp_rows, hand_rows = grasp_rows[keep], hand_rows[keep]
     return ContactMaps(normals=frames[:, :, 0], generators=generators, contact_index=index,
-                       grasp_map=grasp_map, hand_map=hand_map)
+                       grasp_map=grasp_rows.T, hand_map=hand_rows.T)

@@ -18,7 +18,7 @@ import numpy as np
 from underact.exceptions import ProblemDefinitionError
 from underact.typed import BoolArray, FloatArray, IntArray
 
-__all__ = ["build_contact_generators"]
+__all__ = ["build_contact_generators", "build_generator_candidates"]
 
 
 def build_contact_generators(
@@ -49,6 +49,37 @@ def build_contact_generators(
         (g,) int: which contact each generator belongs to (generators are grouped by contact,
         in contact order).
     """
+    candidates, keep = build_generator_candidates(frames, mu, torsional_mu,
+                                                  num_edges=num_edges)
+    k, width, _ = candidates.shape
+    if keep is None:
+        return (candidates.reshape(k * width, 6),
+                np.repeat(np.arange(k, dtype=np.intp), width))
+    contact_index = np.repeat(np.arange(k, dtype=np.intp), width).reshape(keep.shape)
+    return candidates[keep], contact_index[keep]
+
+
+def build_generator_candidates(
+    frames: FloatArray,
+    mu: FloatArray,
+    torsional_mu: FloatArray,
+    *,
+    num_edges: int,
+) -> tuple[FloatArray, BoolArray | None]:
+    """The generators of :func:`build_contact_generators`, grouped per contact.
+
+    Parameters are those of :func:`build_contact_generators`.
+
+    Returns
+    -------
+    candidates
+        (k, c, 6) float, world: c = m when every contact is a point contact with μ > 0 (the
+        common case), else m + 2 candidates per contact (m edges, then the two torsion
+        generators).
+    keep
+        None when every candidate is a generator, else (k, c) bool: which candidates are (in
+        that order they are the rows of :func:`build_contact_generators`).
+    """
     if num_edges < 3:
         raise ProblemDefinitionError(f"friction cones need at least 3 edges, got {num_edges}")
     mu = np.asarray(mu, dtype=float)
@@ -56,21 +87,18 @@ def build_contact_generators(
     k = frames.shape[0]
     if mu.shape != (k,) or torsional.shape != (k,):
         raise ProblemDefinitionError("mu and torsional_mu need one value per contact")
-    n, t1, t2 = frames[:, :, 0], frames[:, :, 1], frames[:, :, 2]
+    n, t1, t2 = frames[:, None, :, 0], frames[:, None, :, 1], frames[:, None, :, 2]
     phi = 2.0 * np.pi * np.arange(num_edges) / num_edges
-    tangent = np.cos(phi)[None, :, None] * t1[:, None] + np.sin(phi)[None, :, None] * t2[:, None]
-    edge_force = n[:, None, :] + mu[:, None, None] * tangent  # (k, m, 3)
-    torsion_moment = np.stack((torsional, -torsional), axis=1)[:, :, None] * n[:, None, :]
-    generators = np.zeros((k, num_edges + 2, 6))
-    generators[:, :num_edges, :3] = edge_force
-    generators[:, num_edges:, :3] = n[:, None, :]
-    generators[:, num_edges:, 3:] = torsion_moment
-    if np.all(mu > 0.0) and not np.any(torsional):  # the common case: no masking needed
-        return (generators[:, :num_edges].reshape(k * num_edges, 6),
-                np.repeat(np.arange(k, dtype=np.intp), num_edges))
-    keep = _generator_mask(mu, torsional, num_edges)
-    contact_index = np.repeat(np.arange(k, dtype=np.intp), num_edges + 2).reshape(keep.shape)
-    return generators[keep], contact_index[keep]
+    tangent = np.cos(phi)[None, :, None] * t1 + np.sin(phi)[None, :, None] * t2  # (k, m, 3)
+    plain = bool(np.all(mu > 0.0)) and not np.any(torsional)  # the common case: no masking
+    generators = np.zeros((k, num_edges if plain else num_edges + 2, 6))
+    generators[:, :num_edges, :3] = n + mu[:, None, None] * tangent
+    if plain:
+        return generators, None
+    generators[:, num_edges:, :3] = n
+    generators[:, num_edges:, 3:] = (np.stack((torsional, -torsional), axis=1)[:, :, None]
+                                     * n)
+    return generators, _generator_mask(mu, torsional, num_edges)
 
 
 def _generator_mask(mu: FloatArray, torsional: FloatArray, num_edges: int) -> BoolArray:

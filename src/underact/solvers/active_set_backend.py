@@ -20,6 +20,11 @@ Givens-updated factorisations. Its answers are mapped as follows:
   by :class:`~underact.solvers.nnls_backend.NNLSBackend`, and the report's ``raw_status`` and
   ``message`` say so.
 
+:meth:`ActiveSetBackend.solve_batch` solves a whole :class:`~underact.solvers.batch.QPBatch`
+in one compiled call (:func:`~underact.solvers.active_set_kernel.solve_kernel_many`) and maps
+the answers the same way, the checks vectorised over the batch; only the problems that need a
+retry or the fallback go through the per-problem path.
+
 Needs numba (a dependency of underact). The kernel is compiled on the first solve after an
 install (about 15 s) and then loaded from numba's on-disk cache (``cache=True``, ~0.3 s); call
 :func:`warm_up` to pay that up front.
@@ -44,6 +49,13 @@ from underact.solvers.base import (
     check_farkas_certificate,
     equality_violation,
     normalise_certificate,
+)
+from underact.solvers.batch import (
+    QPBatch,
+    QPBatchSolution,
+    batch_accepts_certificates,
+    batch_certificate_strengths,
+    column_mask,
 )
 from underact.solvers.nnls_backend import NNLSBackend
 from underact.typed import FloatArray, IntArray
@@ -78,11 +90,13 @@ def _independent_rows(a: FloatArray) -> IntArray:
 
 
 def warm_up() -> None:
-    """Compile (or load from cache) the kernel by solving a two-variable problem."""
+    """Compile (or load from cache) the kernels: a two-variable problem, alone and batched."""
     problem = NonnegativeQP(objective_matrix=np.array([[1.0, -1.0]]),
                             equality_matrix=np.array([[1.0, 1.0]]), equality_rhs=np.array([1.0]),
                             feasibility_tol=1e-9)
-    ActiveSetBackend(penalty_weight=1e6).solve(problem)
+    backend = ActiveSetBackend(penalty_weight=1e6)
+    backend.solve(problem)
+    backend.solve_batch(QPBatch.stack([problem]))
 
 
 class ActiveSetBackend:
@@ -126,39 +140,67 @@ class ActiveSetBackend:
         for i, problem in enumerate(problems):
             rows = (problem.objective_matrix.shape[0], problem.equality_matrix.shape[0])
             groups.setdefault(rows, []).append(i)
-        for (rows_m, rows_a), members in groups.items():
-            if rows_m > kernel.MAX_OBJECTIVE_ROWS:
-                for i in members:
-                    solutions[i] = self.solve(problems[i])
-                continue
-            for i, solution in zip(members, self._solve_group([problems[i] for i in members],
-                                                              rows_m, rows_a), strict=True):
-                solutions[i] = solution
+        for members in groups.values():
+            batch = QPBatch.stack([problems[i] for i in members])
+            answers = self.solve_batch(batch)
+            for b, (i, n) in enumerate(zip(members, batch.widths.tolist(), strict=True)):
+                solutions[i] = answers.solution(b, n)
         return [s for s in solutions if s is not None]
 
-    def _solve_group(self, problems: Sequence[NonnegativeQP], rows_m: int,
-                     rows_a: int) -> list[QPSolution]:
+    def solve_batch(self, batch: QPBatch) -> QPBatchSolution:
+        """:meth:`solve` for every problem of a batch, in one compiled call.
+
+        Each report's ``solve_time_s`` is its share of the batch call (plus any fallback).
+        """
+        size, q = batch.rhs.shape
+        rows_m = batch.objective.shape[1]
+        if rows_m > kernel.MAX_OBJECTIVE_ROWS:
+            return QPBatchSolution.stack(batch, [self.solve(p) for p in batch.problems])
         start = time.perf_counter()
-        widths = np.array([p.num_variables for p in problems], dtype=np.int64)
-        out = np.zeros(int(widths.sum()) + 2 * rows_a * len(problems))
-        status = np.zeros(len(problems), dtype=np.int64)
-        iterations = np.zeros(len(problems), dtype=np.int64)
-        kernel.solve_kernel_many(
-            np.concatenate([p.objective_matrix.ravel() for p in problems]),
-            np.concatenate([p.equality_matrix.ravel() for p in problems]),
-            np.concatenate([p.equality_rhs for p in problems]), widths, rows_m, rows_a,
-            problems[0].feasibility_tol, self.rel_tol, self.max_iterations, out, status,
-            iterations)
-        share = (time.perf_counter() - start) / len(problems)
-        solutions, offset = [], 0
-        for problem, n, code, count in zip(problems, widths, status, iterations, strict=True):
-            x = out[offset:offset + n]
-            nu = out[offset + n:offset + n + rows_a]
-            y = out[offset + n + rows_a:offset + n + 2 * rows_a]
-            offset += int(n) + 2 * rows_a
-            solutions.append(self._interpret(problem, time.perf_counter() - share, int(code),
-                                             int(count), x, nu, y))
-        return solutions
+        x = np.zeros((size, batch.equality.shape[2]))
+        nu, y = np.zeros((size, q)), np.zeros((size, q))
+        codes = np.zeros(size, dtype=np.int64)
+        iterations = np.zeros(size, dtype=np.int64)
+        kernel.solve_kernel_many(batch.objective_packed, batch.equality_packed, batch.rhs,
+                                 batch.widths, rows_m, batch.feasibility_tol, self.rel_tol,
+                                 self.max_iterations, x, nu, y, codes, iterations)
+        share = (time.perf_counter() - start) / max(size, 1)
+        optimal = (codes == kernel.OPTIMAL) & np.isfinite(x.sum(axis=1) + nu.sum(axis=1))
+        proven = codes == kernel.INFEASIBLE
+        if proven.any():
+            proven &= batch_accepts_certificates(batch, *batch_certificate_strengths(batch, y))
+        reports: list[SolverReport] = []
+        shared: dict[tuple[int, int], SolverReport] = {}  # equal reports: one frozen object
+        for b, (ok, farkas, code, count) in enumerate(zip(
+                optimal.tolist(), proven.tolist(), codes.tolist(), iterations.tolist(),
+                strict=True)):
+            if not (ok or farkas):
+                reports.append(self._rerun(batch, b, x, nu, y, code, count,
+                                           time.perf_counter() - share))
+                continue
+            report = shared.get((code, count))
+            if report is None:
+                report = shared[(code, count)] = SolverReport(
+                    backend=self.name,
+                    status=SolverStatus.OPTIMAL if ok else SolverStatus.INFEASIBLE,
+                    raw_status="active set" if ok else "phase-1 farkas",
+                    iterations=count, solve_time_s=share)
+            if farkas:
+                y[b] = normalise_certificate(batch.problems[b], y[b])
+            reports.append(report)
+        x[proven[:, None] & column_mask(batch.widths, x.shape[1])] = np.nan
+        nu[proven] = np.nan
+        y[optimal] = np.nan
+        return QPBatchSolution(reports=tuple(reports), x=x, multipliers=nu, certificate=y)
+
+    def _rerun(self, batch: QPBatch, b: int, x: FloatArray, nu: FloatArray, y: FloatArray,
+               code: int, iterations: int, start: float) -> SolverReport:
+        """Problem b of a batch through :meth:`_interpret` (retry, fallback); rows updated."""
+        n = int(batch.widths[b])
+        solution = self._interpret(batch.problems[b], start, code, iterations,
+                                   x[b, :n].copy(), nu[b].copy(), y[b].copy())
+        x[b, :n], nu[b], y[b] = solution.x, solution.multipliers, solution.certificate
+        return solution.report
 
     def _too_many_rows(self, problem: NonnegativeQP, start: float) -> QPSolution:
         rows = problem.objective_matrix.shape[0]

@@ -824,29 +824,36 @@ def solve_kernel(m: FloatArray, a: FloatArray, b: FloatArray, feas_tol: float, r
 
 
 @njit(cache=True, error_model="numpy")
-def solve_kernel_many(m_flat: FloatArray, a_flat: FloatArray, b_flat: FloatArray,
-                      widths: IntArray, rows_m: int, rows_a: int, feas_tol: float,
-                      rel_tol: float, maxit: int, out_flat: FloatArray,
+def solve_kernel_many(m_packed: FloatArray, a_packed: FloatArray, b: FloatArray,
+                      widths: IntArray, rows_m: int, feas_tol: FloatArray,
+                      rel_tol: float, maxit: int,
+                      x_out: FloatArray, nu_out: FloatArray, y_out: FloatArray,
                       status: IntArray, iterations: IntArray) -> None:
     """:func:`solve_kernel` for a batch of problems with equal row counts, in one call.
 
-    Problem i has ``n_i = widths[i]`` columns; its M (``rows_m × n_i``), A (``rows_a × n_i``),
-    b (``rows_a``) and output (``n_i + 2·rows_a``) lie consecutively, row-major, in the flat
-    buffers. ``status[i]`` and ``iterations[i]`` receive the kernel's status and phase-1 +
-    phase-2 iterations.
+    Problem i has ``n_i = widths[i]`` columns; its M (``rows_m × n_i``) and A (``q × n_i``,
+    q = ``b.shape[1]``) lie consecutively, row-major, in the packed buffers, and its
+    right-hand side is ``b[i]``. Its x goes to ``x_out[i, :n_i]`` (the rest of
+    the row is left as it was), ν to ``nu_out[i]`` and the phase-1 residual to ``y_out[i]``;
+    ``status[i]`` and ``iterations[i]`` receive the kernel's status and phase-1 + phase-2
+    iterations. ``feas_tol[i]`` is problem i's feasibility tolerance.
     """
+    count, rows_a = b.shape
+    out = np.zeros(x_out.shape[1] + 2 * rows_a)
     offset_m = 0
     offset_a = 0
-    offset_out = 0
-    for i in range(widths.shape[0]):
+    for i in range(count):
         n = widths[i]
-        m = m_flat[offset_m:offset_m + rows_m * n].reshape((rows_m, n))
-        a = a_flat[offset_a:offset_a + rows_a * n].reshape((rows_a, n))
-        b = b_flat[i * rows_a:(i + 1) * rows_a]
-        out = out_flat[offset_out:offset_out + n + 2 * rows_a]
-        code, it1, it2, _ = solve_kernel(m, a, b, feas_tol, rel_tol, maxit, out)
+        m = m_packed[offset_m:offset_m + rows_m * n].reshape((rows_m, n))
+        a = a_packed[offset_a:offset_a + rows_a * n].reshape((rows_a, n))
+        code, it1, it2, _ = solve_kernel(m, a, b[i], feas_tol[i], rel_tol, maxit,
+                                         out[:n + 2 * rows_a])
+        for j in range(n):
+            x_out[i, j] = out[j]
+        for h in range(rows_a):
+            nu_out[i, h] = out[n + h]
+            y_out[i, h] = out[n + rows_a + h]
         status[i] = code
         iterations[i] = it1 + it2
         offset_m += rows_m * n
         offset_a += rows_a * n
-        offset_out += n + 2 * rows_a

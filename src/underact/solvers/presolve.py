@@ -22,8 +22,9 @@ from underact.solvers.base import (
     build_solution,
     normalise_certificate,
 )
+from underact.solvers.batch import QPBatch, QPBatchSolution
 
-__all__ = ["solve_many_with_presolve", "solve_with_presolve"]
+__all__ = ["solve_batch_with_presolve", "solve_many_with_presolve", "solve_with_presolve"]
 
 
 def solve_with_presolve(backend: QPBackend, problem: NonnegativeQP) -> QPSolution:
@@ -76,3 +77,27 @@ def solve_many_with_presolve(backend: QPBackend,
             solutions[i] = solve_with_presolve(backend, problem)
     return [s for s in solutions if s is not None]
 
+
+
+def solve_batch_with_presolve(backend: QPBackend, batch: QPBatch) -> QPBatchSolution:
+    """:func:`solve_with_presolve` for every problem of a batch.
+
+    Problems without empty rows go to ``backend.solve_batch`` in one call when the backend has
+    it; the others (and every problem for a backend without it) are solved one by one.
+    """
+    solve_batch = getattr(backend, "solve_batch", None)
+    plain = np.all(np.any(batch.equality != 0.0, axis=2), axis=1)  # (B,): no empty row
+    if solve_batch is not None and plain.all():
+        answers: QPBatchSolution = solve_batch(batch)
+        return answers
+    solutions: list[QPSolution | None] = [None] * batch.size
+    if solve_batch is not None and plain.any():
+        index = np.flatnonzero(plain)
+        part = batch.subset(index)
+        answers = solve_batch(part)
+        for j, (i, n) in enumerate(zip(index.tolist(), part.widths.tolist(), strict=True)):
+            solutions[i] = answers.solution(j, n)
+    for i, problem in enumerate(batch.problems):
+        if solutions[i] is None:
+            solutions[i] = solve_with_presolve(backend, problem)
+    return QPBatchSolution.stack(batch, [s for s in solutions if s is not None])
