@@ -151,3 +151,38 @@ def test_scene_rejects_empty_parts_and_bad_margin() -> None:
         Scene(hand, [], object_name="nothing")
     with pytest.raises(GeometryError, match="margin"):
         Scene(hand, [CollisionPart(kind="sphere", size=(0.01,))], object_name="s", margin=0.0)
+
+
+def test_body_distances_are_exact_within_the_margin_and_never_too_large() -> None:
+    """Against mj_geomDistance over every hand-geom × part pair (MuJoCo's reported contacts
+    miss some pairs within the margin and overstate others; the scene must not)."""
+    import mujoco
+
+    from underact.model.builtin_hands import load_hand
+    from underact.model.objects import get_object
+
+    hand = load_hand("sdm")
+    scene = Scene(hand, get_object("mug").collision_parts(), object_name="mug", margin=0.02)
+    model, data = scene.model, scene.data
+    body_of = np.asarray(model.geom_bodyid)
+    hand_geoms = [g for g in range(model.ngeom)
+                  if not scene.object_geoms[g] and model.geom_contype[g]]
+    parts = np.flatnonzero(scene.object_geoms)
+    fromto = np.zeros(6)
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(40):
+        quaternion = rng.normal(size=4)
+        pose = Pose(rng.uniform(-0.15, 0.15, 3), quaternion / np.linalg.norm(quaternion))
+        scene.place(pose, rng.uniform(-0.2, 1.5, hand.nv))
+        distances = scene.body_distances()
+        for body in {int(body_of[g]) for g in hand_geoms}:
+            true = min(mujoco.mj_geomDistance(model, data, g, int(p), 1.0, fromto)
+                       for g in hand_geoms if body_of[g] == body for p in parts)
+            if true < 0:
+                continue  # penetrating: depths are not compared
+            assert distances[body] <= true + 1e-9
+            if true < scene.margin:
+                assert distances[body] == pytest.approx(true, abs=1e-9)
+                checked += 1
+    assert checked > 10

@@ -174,13 +174,14 @@ class Scene:
 
     def body_distances(self, bodies: BoolArray | None = None,
                        horizon: FloatArray | float | None = None) -> FloatArray:
-        """(nbody,) float, [m]: each body's smallest distance to the object (inf: beyond margin).
+        """(nbody,) float, [m]: each body's distance to the object, or a lower bound of it.
 
-        MuJoCo's reported contacts, completed by exact distances (module docstring) for the
-        hand bodies in ``bodies`` ((nbody,) bool; default all) up to ``horizon`` ((nbody,) or
-        scalar [m], default the margin): a body farther than its horizon reads a value ≥ it
-        (possibly inf). Reflects the last :meth:`place`. Index with MuJoCo body ids of the scene
-        (the hand's bodies keep their names; see :attr:`body_names`).
+        MuJoCo's reported contacts, completed (module docstring) for the hand bodies in
+        ``bodies`` ((nbody,) bool; default all): exact below ``horizon`` ((nbody,) or scalar
+        [m], default the margin), and beyond it a lower bound ≥ the horizon (from the bounding
+        spheres; never more than the true distance). Bodies not asked for keep MuJoCo's values
+        (inf when it reports nothing). Reflects the last :meth:`place`. Index with MuJoCo body
+        ids of the scene (the hand's bodies keep their names; see :attr:`body_names`).
         """
         distances = np.full(self.model.nbody, np.inf)
         count = self.data.ncon
@@ -218,7 +219,11 @@ class Scene:
         bound = (np.sqrt(np.einsum("hpk,hpk->hp", offset, offset))
                  - self._reach[hand][:, None] - self._radii[parts][None, :])
         bodies = self._body_of_geom
-        rows, cols = np.nonzero(bound < limit[bodies[hand]][:, None])
+        near = bound < limit[bodies[hand]][:, None]
+        # beyond the limit the sphere bound itself is the lower bound of the body's distance
+        floor = np.full(self.model.nbody, np.inf)
+        np.minimum.at(floor, bodies[hand], np.where(near, np.inf, bound).min(axis=1))
+        rows, cols = np.nonzero(near)
         order = np.argsort(bound[rows, cols], kind="stable")  # nearest bounds first
         for g, p, lower in zip(hand[rows[order]].tolist(), parts[cols[order]].tolist(),
                                bound[rows, cols][order].tolist(), strict=True):
@@ -229,6 +234,10 @@ class Scene:
             gap = mujoco.mj_geomDistance(self.model, data, g, p, reach, self._fromto)
             if gap < reach:
                 distances[body] = min(distances[body], gap)
+            else:
+                floor[body] = min(floor[body], reach)
+        asked = np.unique(bodies[hand])
+        distances[asked] = np.minimum(distances[asked], floor[asked])
 
     def detect_contacts(self, *, touch_distance: float = DEFAULT_TOUCH_DISTANCE,
                         merge_distance: float = DEFAULT_MERGE_DISTANCE
