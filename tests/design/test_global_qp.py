@@ -1,14 +1,18 @@
-"""The global design QP: recovery of a known design, bounds and equalities, symmetry."""
+"""The global design QP: recovery of a known design, bounds and equalities, symmetry, and the
+agreement of its backends (block-ipm, PIQP, Clarabel)."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from underact.analysis.pools import PoolSettings, generate_pool
+from underact.design import _global_qp_ipm as global_qp_ipm
 from underact.design.global_qp import DesignBounds, GraspBlocks, solve_global_design
-from underact.design.gripper_design import MM, gripper_blocks, protocol_bounds
-from underact.exceptions import ProblemDefinitionError
+from underact.design.gripper_design import MM, N_MM_PER_RAD, gripper_blocks, protocol_bounds
+from underact.exceptions import ProblemDefinitionError, SolverError
 from underact.model.annotations import HandAnnotations
 from underact.model.builtin_hands import load_hand
 from underact.model.gripper import route_matrix
@@ -141,15 +145,95 @@ def test_optimised_routes_stay_valid_at_every_pool_posture(
     assert result.objective >= unconstrained.objective * (1 - 1e-6)  # a constraint never helps
 
 
-def test_piqp_and_clarabel_agree(
-        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]]) -> None:
+@pytest.mark.parametrize("backend", ["block-ipm", "piqp"])
+def test_backends_agree_with_clarabel(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]], backend: str) -> None:
     blocks = symmetric_pool[1]
     postures = np.array([-np.diag(b.spring_matrix) for b in blocks])
     bounds = protocol_bounds(stage=1, optimisation=2, postures=postures)
-    fast = solve_global_design(blocks, bounds, backend="piqp")
+    fast = solve_global_design(blocks, bounds, backend=backend)
     reference = solve_global_design(blocks, bounds, backend="clarabel")
+    assert fast.status.startswith(f"solved ({backend}")
     assert fast.objective == pytest.approx(reference.objective, rel=1e-6)
     np.testing.assert_allclose(fast.p, reference.p, atol=1e-4 * MM)
+
+
+def _with_limits(blocks: list[GraspBlocks], seed: int) -> list[GraspBlocks]:
+    """Joint-limit reactions (λ columns ±e_j) on some joints of some grasps."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for block in blocks:
+        limits = np.zeros((6, int(rng.integers(0, 3))))
+        for column in limits.T:
+            column[rng.integers(0, 6)] = rng.choice([-1.0, 1.0])
+        out.append(dataclasses.replace(block, limit_map=limits))
+    return out
+
+
+@pytest.mark.parametrize("case", ["springs", "limits", "free amplitudes", "fixed torque",
+                                  "tendon force"])
+def test_block_ipm_matches_clarabel_across_the_formulation(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]], case: str) -> None:
+    """Stage 2 (stiffness free, k equalities), limit reactions, no amplitude normalisation,
+    torques the design leaves fixed and a tendon force other than 1 N."""
+    blocks = symmetric_pool[1]
+    routes = np.full(6, 4 * MM)
+    bounds = protocol_bounds(stage=2, optimisation=1, routes=routes)
+    options: dict[str, float | None] = {}
+    if case == "limits":
+        blocks = _with_limits(blocks, seed=3)
+    elif case == "free amplitudes":
+        bounds = protocol_bounds(stage=1, optimisation=2)
+        options["amplitude_sum"] = None
+    elif case == "fixed torque":
+        rng = np.random.default_rng(4)
+        blocks = [dataclasses.replace(b, fixed_torque=rng.normal(scale=2e-3, size=6))
+                  for b in blocks]
+    elif case == "tendon force":
+        options["tendon_force"] = 2.5
+    fast = solve_global_design(blocks, bounds, backend="block-ipm", **options)
+    reference = solve_global_design(blocks, bounds, backend="clarabel", **options)
+    assert fast.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-12)
+    np.testing.assert_allclose(fast.unbalanced_torque, reference.unbalanced_torque,
+                               rtol=1e-3, atol=1e-7)
+    np.testing.assert_allclose(fast.k, reference.k, atol=1e-6 * N_MM_PER_RAD)
+
+
+def test_auto_uses_block_ipm_and_falls_back_to_piqp(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    blocks = symmetric_pool[0]
+    bounds = protocol_bounds(stage=1, optimisation=2)
+    assert solve_global_design(blocks, bounds).status.startswith("solved (block-ipm, ")
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise SolverError("global design QP: block-ipm reached 60 iterations")
+
+    monkeypatch.setattr(global_qp_ipm, "solve_block_qp", broken)
+    result = solve_global_design(blocks, bounds)
+    assert result.status == "solved (piqp); block-ipm failed: global design QP: block-ipm " \
+                            "reached 60 iterations"
+    with pytest.raises(SolverError, match="60 iterations"):
+        solve_global_design(blocks, bounds, backend="block-ipm")
+
+
+def test_a_grasp_without_force_closure_is_a_solver_error() -> None:
+    """Two amplitudes whose grasp map forbids any positive balance: Σβ = 1 cannot hold."""
+    rng = np.random.default_rng(7)
+    blocks = [_ray_grasp(rng, i) for i in range(6)]
+    grasp_map = np.zeros((6, 2))
+    grasp_map[0] = [1.0, 1.0]  # β_1 + β_2 = 0 and β_1 + β_2 = 1
+    blocks[2] = dataclasses.replace(blocks[2], grasp_map=grasp_map)
+    with pytest.raises(SolverError, match="block-ipm"):
+        solve_global_design(blocks, _free_bounds(), backend="block-ipm")
+    with pytest.raises(SolverError, match="block-ipm failed.*piqp failed"):
+        solve_global_design(blocks, _free_bounds())
+
+
+def test_an_unknown_backend_lists_the_valid_ones() -> None:
+    rng = np.random.default_rng(1)
+    with pytest.raises(ProblemDefinitionError, match="'auto', 'block-ipm', 'piqp', 'clarabel'"):
+        solve_global_design([_ray_grasp(rng, 0)], _free_bounds(), backend="osqp")
 
 
 def test_a_fixed_design_decouples_into_independent_grasps(

@@ -25,8 +25,14 @@ tendon torques are easy to "balance" with small contact forces; fixing both scal
 objective a mismatch between unit tendon and unit contact forces. ``amplitude_sum=None`` drops
 the second normalisation.
 
-Solved on the lifted form (t = residual, minimise ½‖t‖²) by PIQP's sparse solver (default) or
-Clarabel; rows are scaled to N·mm and parameters to mm / N·mm/rad internally for conditioning.
+Rows are scaled to N·mm and parameters to mm / N·mm/rad internally for conditioning. Backends:
+``"block-ipm"`` (the default) is our structured interior point (:mod:`._global_qp_ipm`): the
+grasp blocks are independent given the design, so each Newton system is solved by block
+elimination onto the few design parameters, in batched numpy over grasps of equal shape.
+``"piqp"`` (PIQP's sparse solver) and ``"clarabel"`` solve the lifted form (t = residual,
+minimise ½‖t‖²) assembled as one sparse QP. Measured with ``bench/global_qp.py`` on the paper
+gripper's synthetic pools, all three reach the same optimum; block-ipm is the fastest from a
+few hundred grasps up (the numbers are in ``bench/README.md``).
 """
 
 from __future__ import annotations
@@ -35,12 +41,16 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 
 from underact.exceptions import ProblemDefinitionError, SolverError
-from underact.typed import FloatArray
+from underact.typed import FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from underact.design._global_qp_ipm import GraspStack
 
 __all__ = ["DesignBounds", "GlobalDesignResult", "GraspBlocks", "solve_global_design"]
 
@@ -148,7 +158,8 @@ class GlobalDesignResult:
     objective
         [N²·m²]: Σ_j ‖residual_j‖².
     status
-        Clarabel's status string.
+        The backend's verdict, e.g. ``"solved (block-ipm, 24 iterations)"``; under ``"auto"``
+        it also names a backend that failed before the one that solved.
     solve_time_s
         [s].
     grasp_ids
@@ -176,9 +187,10 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
     amplitude_sum
         [N] > 0: Σ β_j of every grasp, or None for free amplitudes (module docstring).
     backend
-        ``"auto"`` (PIQP's sparse interior point, the fastest here, and Clarabel if PIQP stops
-        short), ``"piqp"`` or ``"clarabel"``. Parameters with equal bounds are substituted as
-        constants before the solve (interior-point solvers dislike empty boxes).
+        ``"auto"`` (``"block-ipm"``, the fastest here, then PIQP and Clarabel if it stops
+        short), ``"block-ipm"``, ``"piqp"`` or ``"clarabel"`` (module docstring). Parameters
+        with equal bounds are substituted as constants before the solve (interior-point
+        solvers dislike empty boxes).
 
     Raises
     ------
@@ -196,12 +208,25 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
         raise ProblemDefinitionError(f"amplitude_sum must be > 0 N or None, got {amplitude_sum}")
     if not (np.isfinite(tendon_force) and tendon_force > 0):
         raise ProblemDefinitionError(f"tendon_force must be > 0 N, got {tendon_force}")
+    if backend not in _BACKENDS:
+        raise ProblemDefinitionError(f"unknown global-QP backend {backend!r}; use one of "
+                                     f"{', '.join(map(repr, _BACKENDS))}")
     reduced = _Reduction.of(bounds)
+    failures: list[str] = []
+    if backend in ("auto", "block-ipm"):
+        start = time.perf_counter()
+        try:
+            return _solve_stacked(blocks, reduced, tendon_force, amplitude_sum, start)
+        except SolverError as error:
+            if backend == "block-ipm":
+                raise
+            failures.append(f"block-ipm failed: {error}")
     blocks = [reduced.block(b) for b in blocks]
     bounds = reduced.bounds
     layout = _Layout.of(blocks, len(bounds.p_min), len(bounds.k_min))
     start = time.perf_counter()
-    x, status = _solve_with(backend, layout, blocks, bounds, tendon_force, amplitude_sum)
+    x, status = _solve_with(backend, layout, blocks, bounds, tendon_force, amplitude_sum,
+                            failures)
     residual = _residuals(layout, blocks, x, tendon_force)
     p, k = reduced.full(x[layout.p] / _LENGTH_SCALE, x[layout.k] / _STIFFNESS_SCALE)
     return GlobalDesignResult(p=p, k=k, unbalanced_torque=np.array(
@@ -210,17 +235,25 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
         grasp_ids=tuple(b.id for b in blocks))
 
 
+_BACKENDS = ("auto", "block-ipm", "piqp", "clarabel")
+
+
 def _solve_with(backend: str, layout: _Layout, blocks: Sequence[GraspBlocks],
-                bounds: DesignBounds, tendon_force: float,
-                amplitude_sum: float | None) -> tuple[FloatArray, str]:
-    """``auto``: PIQP, and Clarabel if PIQP does not reach an optimum."""
+                bounds: DesignBounds, tendon_force: float, amplitude_sum: float | None,
+                failures: list[str]) -> tuple[FloatArray, str]:
+    """``auto`` (after block-ipm's ``failures``): PIQP, and Clarabel if PIQP stops short."""
     if backend != "auto":
         return _solve(layout, blocks, bounds, tendon_force, amplitude_sum, backend)
     try:
-        return _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "piqp")
+        x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "piqp")
     except SolverError as first:
-        x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "clarabel")
-        return x, f"{status}; piqp failed: {first}"
+        failures.append(f"piqp failed: {first}")
+        try:
+            x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum,
+                               "clarabel")
+        except SolverError as error:
+            raise SolverError("; ".join([*failures, str(error)])) from error
+    return x, "; ".join([status, *failures])
 
 
 @dataclass(frozen=True, slots=True)
@@ -343,10 +376,105 @@ def _solve(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,
     general, general_upper = _general_inequalities(layout, bounds)
     if backend == "piqp":
         return _solve_piqp(layout, equality, rhs, lower, upper, general, general_upper)
-    if backend == "clarabel":
-        return _solve_clarabel(layout, equality, rhs, lower, upper, general, general_upper)
-    raise ProblemDefinitionError(f"unknown global-QP backend {backend!r}; use 'piqp' or "
-                                 "'clarabel'")
+    return _solve_clarabel(layout, equality, rhs, lower, upper, general, general_upper)
+
+
+def _solve_stacked(blocks: Sequence[GraspBlocks], reduced: _Reduction, tendon_force: float,
+                   amplitude_sum: float | None, start: float) -> GlobalDesignResult:
+    """Backend ``"block-ipm"``: grasps stacked by block shape, the structured interior point."""
+    from underact.design._global_qp_ipm import build_block_qp, solve_block_qp
+
+    stacks = _grasp_stacks(blocks, reduced, tendon_force, amplitude_sum)
+    bounds = reduced.bounds
+    n_p, n_k = len(bounds.p_min), len(bounds.k_min)
+    equality, equality_rhs = _design_equalities(bounds)
+    inequality, inequality_upper = None, None
+    if bounds.p_inequality is not None and bounds.p_upper is not None:
+        matrix = np.asarray(bounds.p_inequality, dtype=float)
+        inequality = np.hstack((matrix, np.zeros((matrix.shape[0], n_k))))
+        inequality_upper = np.asarray(bounds.p_upper, dtype=float) * _LENGTH_SCALE
+    qp = build_block_qp(
+        stacks, lower=np.concatenate((np.asarray(bounds.p_min) * _LENGTH_SCALE,
+                                      np.asarray(bounds.k_min) * _STIFFNESS_SCALE)),
+        upper=np.concatenate((np.asarray(bounds.p_max) * _LENGTH_SCALE,
+                              np.asarray(bounds.k_max) * _STIFFNESS_SCALE)),
+        equality=equality, equality_rhs=equality_rhs, inequality=inequality,
+        inequality_upper=inequality_upper)
+    solution = solve_block_qp(qp)
+    z = solution.design
+    torque = np.zeros(len(blocks))
+    for stack, u in zip(stacks, solution.columns, strict=True):
+        residual = (np.einsum("bvn,bn->bv", stack.hand, u) - stack.design @ z
+                    - stack.offset) / _TORQUE_SCALE  # recomputed from the data [N·m]
+        torque[stack.index] = np.linalg.norm(residual, axis=1)
+    p, k = reduced.full(z[:n_p] / _LENGTH_SCALE, z[n_p:] / _STIFFNESS_SCALE)
+    return GlobalDesignResult(
+        p=p, k=k, unbalanced_torque=torque, objective=float(torque @ torque),
+        status=f"{solution.status} (block-ipm, {solution.iterations} iterations)",
+        solve_time_s=time.perf_counter() - start, grasp_ids=tuple(b.id for b in blocks))
+
+
+def _grasp_stacks(blocks: Sequence[GraspBlocks], reduced: _Reduction, tendon_force: float,
+                  amplitude_sum: float | None) -> list[GraspStack]:
+    """The scaled blocks, grasps of one shape (nv, g, n_limit) stacked.
+
+    Fixed parameters are moved into the offsets, as in :meth:`_Reduction.block`.
+    """
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for j, block in enumerate(blocks):
+        _check_block(block, reduced.free_p.size, reduced.free_k.size)
+        groups.setdefault((*block.hand_map.shape, block.limit_map.shape[1]), []).append(j)
+    return [_grasp_stack([blocks[j] for j in index], np.array(index, dtype=np.intp), reduced,
+                         tendon_force, amplitude_sum) for index in groups.values()]
+
+
+def _grasp_stack(blocks: Sequence[GraspBlocks], index: IntArray, reduced: _Reduction,
+                 tendon_force: float, amplitude_sum: float | None) -> GraspStack:
+    from underact.design._global_qp_ipm import GraspStack
+
+    def stacked(name: str) -> FloatArray:
+        return np.stack([np.asarray(getattr(b, name), dtype=float) for b in blocks])
+
+    hand, limit, grasp = stacked("hand_map"), stacked("limit_map"), stacked("grasp_map")
+    route, spring = stacked("route_matrix"), stacked("spring_matrix")
+    fixed = np.stack([np.zeros(hand.shape[1]) if b.fixed_torque is None else
+                      np.asarray(b.fixed_torque, dtype=float) for b in blocks])
+    free_p, free_k = reduced.free_p, reduced.free_k
+    offset = (tendon_force * (stacked("route_offset") + route[:, :, ~free_p]
+                              @ reduced.fixed_p[~free_p])
+              + fixed + spring[:, :, ~free_k] @ reduced.fixed_k[~free_k])
+    count, _, g = grasp.shape
+    if amplitude_sum is not None:
+        grasp = np.concatenate((grasp, np.ones((count, 1, g))), axis=1)
+    balance_rhs = np.zeros(grasp.shape[:2])
+    if amplitude_sum is not None:
+        balance_rhs[:, -1] = amplitude_sum
+    return GraspStack(
+        index=index, hand=_TORQUE_SCALE * np.concatenate((hand, -limit), axis=2),
+        design=np.concatenate((tendon_force * _TORQUE_SCALE / _LENGTH_SCALE
+                               * route[:, :, free_p],
+                               _TORQUE_SCALE / _STIFFNESS_SCALE * spring[:, :, free_k]),
+                              axis=2),
+        offset=_TORQUE_SCALE * offset,
+        balance=np.concatenate((grasp, np.zeros((count, grasp.shape[1], limit.shape[2]))),
+                               axis=2), balance_rhs=balance_rhs)
+
+
+def _design_equalities(bounds: DesignBounds) -> tuple[FloatArray | None, FloatArray | None]:
+    """``E [p; k] = e`` (scaled) from the p and k equalities, or (None, None)."""
+    n_p, n_k = len(bounds.p_min), len(bounds.k_min)
+    rows, rhs = [], []
+    if bounds.p_equality is not None and bounds.p_rhs is not None:
+        matrix = np.asarray(bounds.p_equality, dtype=float)
+        rows.append(np.hstack((matrix, np.zeros((matrix.shape[0], n_k)))))
+        rhs.append(np.asarray(bounds.p_rhs, dtype=float) * _LENGTH_SCALE)
+    if bounds.k_equality is not None and bounds.k_rhs is not None:
+        matrix = np.asarray(bounds.k_equality, dtype=float)
+        rows.append(np.hstack((np.zeros((matrix.shape[0], n_p)), matrix)))
+        rhs.append(np.asarray(bounds.k_rhs, dtype=float) * _STIFFNESS_SCALE)
+    if not rows:
+        return None, None
+    return np.vstack(rows), np.concatenate(rhs)
 
 
 def _hessian(layout: _Layout) -> sp.csc_matrix:
