@@ -133,7 +133,7 @@ def _markdown(rows: Sequence[StudyRow]) -> str:
     for row in rows:
         entry = row.table_entry()
         values = " | ".join(f"{entry[c]:.2f}" for c in _COLUMNS)
-        lines.append(f"| {row.name} | {values} | {1e3 * _median(row.limit_torque):.3g} |")
+        lines.append(f"| {row.name} | {values} | {1e3 * _median(row.limit_torque):.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -143,7 +143,7 @@ def _print_table(study: GripperStudy) -> None:
     for row in study.rows:
         entry = row.table_entry()
         table.add_row(row.name, *(f"{entry[c]:.2f}" for c in _COLUMNS),
-                      f"{1e3 * _median(row.limit_torque):.3g}")
+                      f"{1e3 * _median(row.limit_torque):.2f}")
     console().print(table)
 
 
