@@ -38,6 +38,10 @@ def _register_subcommands() -> None:
 
     app.command("sweep", epilog=SWEEP_EPILOG)(sweep)
     app.command("search", epilog=SEARCH_EPILOG)(search)
+    from underact.cli.render_cmd import EPILOG as RENDER_EPILOG
+    from underact.cli.render_cmd import render
+
+    app.command("render", epilog=RENDER_EPILOG)(render)
 
 
 _register_subcommands()
