@@ -40,9 +40,14 @@ def compare(count: int, seed: int) -> dict[str, int]:
             # feasible to rounding and KKT-stationary (sufficient for this convex QP).
             tally["reference_less_accurate"] += 1
             check = a.compute_residuals()
-            assert a.objective < b.objective, (i, a.objective, b.objective)
             assert check.joint_equilibrium <= 1e-8 and check.stationarity <= 1e-6, (i, check)
             assert check.complementarity <= 1e-6 * max(a.objective / scale2, 1e-9), (i, check)
+            if b.objective < a.objective:
+                # a KKT point of this convex QP is its optimum: a lower reference value can only
+                # come from the reference's own equality violation (ill-conditioned instance)
+                reference_check = b.compute_residuals()
+                assert reference_check.joint_equilibrium > check.joint_equilibrium, (
+                    i, reference_check)
         stable_line = a.problem.tolerances.stable_wrench_rel * a.actuation_scale
         if abs(b.residual_norm - stable_line) > 1e-3 * stable_line:
             assert a.verdict is b.verdict, (i, a.verdict, b.verdict, a.residual_norm)

@@ -203,12 +203,13 @@ class Scene:
             self._complete(distances, reported, hand, limit)
         return distances
 
-    def _complete(self, distances: FloatArray, reported: set[tuple[int, int]],
-                  hand: IntArray, limit: FloatArray) -> None:
-        """Exact distances of the near hand–part pairs MuJoCo did not report (module docstring)."""
+    def _lower_bounds(self, hand: IntArray) -> FloatArray:
+        """(H, P) [m]: lower bounds of the hand-geom × part distances.
+
+        From bounding volumes: a capsule's axis segment and radius, otherwise bounding spheres.
+        """
         data = self.data
-        parts = self._part_geoms
-        part_centres = np.asarray(data.geom_xpos)[parts]  # (P, 3)
+        part_centres = np.asarray(data.geom_xpos)[self._part_geoms]  # (P, 3)
         centres = np.asarray(data.geom_xpos)[hand]  # (H, 3)
         axes = np.asarray(data.geom_xmat)[hand].reshape(-1, 3, 3)[:, :, 2]  # (H, 3)
         half = self._half_lengths[hand]  # (H,) capsule half length, 0 otherwise
@@ -216,8 +217,31 @@ class Scene:
                         -half[:, None], half[:, None])
         nearest = centres[:, None] + along[:, :, None] * axes[:, None]
         offset = part_centres[None] - nearest
-        bound = (np.sqrt(np.einsum("hpk,hpk->hp", offset, offset))
-                 - self._reach[hand][:, None] - self._radii[parts][None, :])
+        bound: FloatArray = (np.sqrt(np.einsum("hpk,hpk->hp", offset, offset))
+                             - self._reach[hand][:, None]
+                             - self._radii[self._part_geoms][None, :])
+        return bound
+
+    def _touching_pairs(self, touch_distance: float
+                        ) -> dict[tuple[int, int], tuple[float, FloatArray]]:
+        """(hand geom, part) → (exact gap [m], (6,) nearest points hand, object) within touch."""
+        hand, parts = self._hand_geoms, self._part_geoms
+        rows, cols = np.nonzero(self._lower_bounds(hand) <= touch_distance)
+        pairs = {}
+        for g, p in zip(hand[rows].tolist(), parts[cols].tolist(), strict=True):
+            fromto = np.zeros(6)
+            gap = mujoco.mj_geomDistance(self.model, self.data, g, p, 2.0 * touch_distance + 1e-3,
+                                         fromto)
+            if gap <= touch_distance:
+                pairs[(g, p)] = (float(gap), fromto)
+        return pairs
+
+    def _complete(self, distances: FloatArray, reported: set[tuple[int, int]],
+                  hand: IntArray, limit: FloatArray) -> None:
+        """Exact distances of the near hand–part pairs MuJoCo did not report (module docstring)."""
+        data = self.data
+        parts = self._part_geoms
+        bound = self._lower_bounds(hand)
         bodies = self._body_of_geom
         near = bound < limit[bodies[hand]][:, None]
         # beyond the limit the sphere bound itself is the lower bound of the body's distance
@@ -244,31 +268,65 @@ class Scene:
                         ) -> list[DetectedContact]:
         """Hand–object contacts of the last :meth:`place` (module docstring), merged.
 
-        Runs MuJoCo's collision again with multi-point contact manifolds (``multiccd``), so a
-        flat face on a flat face gives the corners of its patch; :meth:`place` leaves them off
-        because the distances of their points overestimate the gap (module docstring).
+        Which hand geom × part pairs touch is decided by their exact distance
+        (``mj_geomDistance``, ≤ ``touch_distance``). Their contact points are MuJoCo's multi-point
+        manifold (``multiccd`` on, so a flat face on a flat face gives the corners of its patch;
+        :meth:`place` leaves it off because those points' distances overestimate the gap), or,
+        for a touching pair MuJoCo gives no point for, the pair's nearest point on the object.
         """
+        touching = self._touching_pairs(touch_distance)
+        if not touching:
+            return []
         model = self.model
         model.opt.disableflags = self._manifold_flags
         try:
             mujoco.mj_collision(model, self.data)
         finally:
             model.opt.disableflags = self._distance_flags
-        count = self.data.ncon
-        if not count:
+        bodies, points, normals, gaps, covered = self._manifold_points(touching)
+        for (g, p), (gap, fromto) in touching.items():
+            direction = fromto[3:] - fromto[:3]
+            length = float(np.linalg.norm(direction))
+            if (g, p) in covered or gap <= 0.0 or length < 1e-12:
+                continue  # a pair MuJoCo gave no point for: its nearest points (if separated)
+            bodies.append(int(self._body_of_geom[g]))
+            points.append(fromto[3:].copy())
+            normals.append(direction / length)
+            gaps.append(gap)
+        if not bodies:
             return []
+        return _merge(np.array(bodies), np.array(points), np.array(normals), np.array(gaps),
+                      merge_distance, self.body_names)
+
+    def _manifold_points(self, touching: dict[tuple[int, int], tuple[float, FloatArray]]
+                         ) -> tuple[list[int], list[FloatArray], list[FloatArray], list[float],
+                                    set[tuple[int, int]]]:
+        """MuJoCo's manifold points of the touching pairs (object surface, hand → object)."""
+        count = self.data.ncon
+        bodies: list[int] = []
+        points: list[FloatArray] = []
+        normals: list[FloatArray] = []
+        gaps: list[float] = []
+        covered: set[tuple[int, int]] = set()
+        if not count:
+            return bodies, points, normals, gaps, covered
         contact = self.data.contact
         geoms = np.asarray(contact.geom[:count])
         dist = np.asarray(contact.dist[:count], dtype=float)
-        normals = np.asarray(contact.frame[:count, :3], dtype=float).copy()
+        frame = np.asarray(contact.frame[:count, :3], dtype=float).copy()
         object_first = self.object_geoms[geoms[:, 0]]
-        normals[object_first] *= -1.0
+        frame[object_first] *= -1.0
         hand_geom = np.where(object_first, geoms[:, 1], geoms[:, 0])
-        points = np.asarray(contact.pos[:count], dtype=float) + 0.5 * dist[:, None] * normals
-        keep = dist <= touch_distance
-        bodies = self._body_of_geom[hand_geom]
-        return _merge(bodies[keep], points[keep], normals[keep], dist[keep], merge_distance,
-                      self.body_names)
+        part_geom = np.where(object_first, geoms[:, 0], geoms[:, 1])
+        position = np.asarray(contact.pos[:count], dtype=float) + 0.5 * dist[:, None] * frame
+        for i, key in enumerate(zip(hand_geom.tolist(), part_geom.tolist(), strict=True)):
+            if key in touching:
+                covered.add(key)
+                bodies.append(int(self._body_of_geom[key[0]]))
+                points.append(position[i])
+                normals.append(frame[i])
+                gaps.append(touching[key][0])
+        return bodies, points, normals, gaps, covered
 
 
 def _add_object(spec: mujoco.MjSpec, parts: Sequence[CollisionPart], name: str) -> None:
