@@ -26,7 +26,8 @@ VERDICTS = {"stable", "unbalanced", "slip"}
 REQUIRED_KEYS = {"id", "verdict", "residual_force", "residual_torque", "tendon_tensions",
                  "contacts", "solver", "status"}
 CONTACT_KEYS = {"body", "normal_force", "tangential_force"}
-COMMANDS = ["analyze", "demo", "hand", "backends", "optimize", "sweep", "search", "render"]
+COMMANDS = ["analyze", "demo", "hand", "backends", "optimize", "sweep", "search", "render",
+            "report"]
 
 
 @pytest.fixture

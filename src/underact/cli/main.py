@@ -42,6 +42,10 @@ def _register_subcommands() -> None:
     from underact.cli.render_cmd import render
 
     app.command("render", epilog=RENDER_EPILOG)(render)
+    from underact.cli.report_cmd import EPILOG as REPORT_EPILOG
+    from underact.cli.report_cmd import report
+
+    app.command("report", epilog=REPORT_EPILOG)(report)
 
 
 _register_subcommands()
