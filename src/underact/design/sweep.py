@@ -39,12 +39,13 @@ from underact.analysis.closing import (
     TendonMechanism,
     analyse_traces,
     closing_force,
+    closing_grasps,
     trace_closing,
 )
 from underact.analysis.result import Verdict
 from underact.design.design_file import DesignSpace
 from underact.design.linear_design import design_variant
-from underact.exceptions import InputError
+from underact.exceptions import InputError, UnderactError
 from underact.model.annotations import HandAnnotations
 from underact.model.grasp import GraspObject
 from underact.model.hand import Hand
@@ -408,14 +409,26 @@ def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
     touches = [_first_touch(cache, scene, reach, mechanism, obj, (task.obj, i), approach,
                             spec.closing.touch_distance)
                for i, approach in zip(task.approaches, approaches, strict=True)]
-    traced = [(k, trace_closing(scene, touch, mechanism, force=force, settings=spec.closing))
-              for k, touch in enumerate(touches) if touch is not None]
+    outcomes: list[tuple[Any, ...]] = [("missed", 0, 0, 0, 0, 0.0, None, force, None)] * len(
+        touches)
+    traced = []
+    for k, touch in enumerate(touches):
+        if touch is None:
+            continue
+        grasp_id = f"{obj.name}_{approaches[k].id}_d{task.design}"
+        try:  # an input the analysis refuses (e.g. a degenerate contact) fails this row only
+            trace = trace_closing(scene, touch, mechanism, force=force, settings=spec.closing)
+            closing_grasps(trace, mechanism.hand, grasp_object=grasp_object, mu=obj.mu,
+                           grasp_id=grasp_id)
+        except UnderactError as err:
+            outcomes[k] = ("error", 0, 0, 0, 0, None, None, force,
+                           f"{grasp_id}: {type(err).__name__}: {err}")
+            continue
+        traced.append((k, trace))
     closings = analyse_traces(mechanism.hand, [t for _, t in traced], grasp_object=grasp_object,
                               mu=obj.mu, settings=spec.closing,
                               grasp_ids=[f"{obj.name}_{approaches[k].id}_d{task.design}"
                                          for k, _ in traced])
-    outcomes: list[tuple[Any, ...]] = [("missed", 0, 0, 0, 0, 0.0, None, force, None)] * len(
-        touches)
     for (k, _), closing in zip(traced, closings, strict=True):
         outcomes[k] = _outcome(closing, force)
     return [(task.design, offset + i, *task.values, obj.name, approach.id, *outcome)

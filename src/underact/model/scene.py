@@ -62,6 +62,7 @@ DEFAULT_MARGIN = 0.005  # [m] MuJoCo detection margin on the object geoms
 DEFAULT_TOUCH_DISTANCE = 0.0005  # [m] a hand body this close to the object touches it
 DEFAULT_MERGE_DISTANCE = 0.002  # [m] contacts of one body closer than this are one contact
 OBJECT_BODY = "underact_object"
+_MERGE_COSINE = 0.5  # contacts merge only when their normals are within 60° of each other
 _GEOM_TYPES = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
                "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
                "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
@@ -357,12 +358,17 @@ def _add_object(spec: mujoco.MjSpec, parts: Sequence[CollisionPart], name: str) 
 
 def _merge(bodies: IntArray, points: FloatArray, normals: FloatArray, dist: FloatArray,
            merge_distance: float, names: Sequence[str]) -> list[DetectedContact]:
-    """Greedy merge of same-body contacts closer than ``merge_distance`` (in MuJoCo's order)."""
+    """Greedy merge of same-body contacts closer than ``merge_distance`` (in MuJoCo's order).
+
+    Only contacts whose normals are within 60° of the cluster's first are merged: a link touching
+    both sides of a thin wall, or two faces at a crease, keeps one contact per side.
+    """
     clusters: list[list[int]] = []
     for i in range(bodies.size):
         for cluster in clusters:
             first = cluster[0]
             if (bodies[first] == bodies[i]
+                    and float(normals[first] @ normals[i]) >= _MERGE_COSINE
                     and np.linalg.norm(points[first] - points[i]) <= merge_distance):
                 cluster.append(i)
                 break
