@@ -158,14 +158,67 @@ def test_backends_agree_with_clarabel(
     np.testing.assert_allclose(fast.p, reference.p, atol=1e-4 * MM)
 
 
+@pytest.fixture(scope="module")
+def real_pool() -> tuple[list[GraspBlocks], np.ndarray]:
+    """A small real pool (box and mug) and its postures (N, 6) [rad]."""
+    hand = load_hand("paper-gripper")
+    pool = generate_pool(hand, [builtin_object("box"), builtin_object("mug")],
+                         settings=PoolSettings(spacing=0.04, epsilon_linf=False))
+    grasps = list(pool.grasps)
+    assert len(grasps) >= 16
+    return gripper_blocks(hand, grasps), np.array([hand.joint_vector(g.joint_values)
+                                                   for g in grasps])
+
+
+def _torques_fixed_by_equilibrium(block: GraspBlocks) -> GraspBlocks:
+    """The grasp with H projected onto the row space of [G; 1ᵀ]: H = T [G; 1ᵀ] for some T.
+
+    Its joint torques Hβ are then the same for every balancing β (the object's equilibrium
+    fixes them), as for the four-contact screwdriver and toy-plane grasps of the default pool.
+    """
+    balance = np.vstack((block.grasp_map, np.ones(block.grasp_map.shape[1])))
+    left, singular, _ = np.linalg.svd(balance.T, full_matrices=False)
+    basis = left[:, singular > 1e-10 * singular.max()]
+    return dataclasses.replace(block, hand_map=block.hand_map @ basis @ basis.T)
+
+
+@pytest.mark.parametrize("every", [8, 1], ids=["some grasps", "every grasp"])
+@pytest.mark.parametrize("optimisation", [1, 2])
+def test_block_ipm_solves_pools_with_grasps_whose_torques_equilibrium_fixes(
+        real_pool: tuple[list[GraspBlocks], np.ndarray], optimisation: int,
+        every: int) -> None:
+    """The stage-1 route solve (springs off, route-validity rows) agrees with Clarabel.
+
+    Regression: such a grasp's least-norm dual is zero, and block-ipm's start left it at an
+    absolute floor far below the pool's complementarity; the first step then broke down
+    (step lengths 2e-12 … 1e-10 on this pool) and ``auto`` fell back to PIQP.
+    """
+    blocks, postures = real_pool
+    blocks = [_torques_fixed_by_equilibrium(b) if j % every == 0 else b
+              for j, b in enumerate(blocks)]
+    assert all(b.limit_map.shape[1] == 0 for b in blocks[::every])
+    bounds = protocol_bounds(stage=1, optimisation=optimisation, postures=postures)
+    fast = solve_global_design(blocks, bounds)
+    reference = solve_global_design(blocks, bounds, backend="clarabel")
+    assert fast.status.startswith("solved (block-ipm, ")  # auto did not fall back
+    assert fast.objective == pytest.approx(reference.objective, rel=1e-7)
+    span = np.where(bounds.p_max > bounds.p_min, bounds.p_max - bounds.p_min, 1.0)
+    np.testing.assert_allclose(fast.p / span, reference.p / span, rtol=0, atol=1e-6)
+
+
 def _with_limits(blocks: list[GraspBlocks], seed: int) -> list[GraspBlocks]:
-    """Joint-limit reactions (λ columns ±e_j) on some joints of some grasps."""
+    """Joint-limit reactions (λ columns ±e_j) on some joints of some grasps.
+
+    Each joint at most once: a joint at both its limits (+e_j and −e_j) would make λ free
+    along a ray, an unbounded optimal set (block-ipm then stops at its iteration limit).
+    """
     rng = np.random.default_rng(seed)
     out = []
     for block in blocks:
-        limits = np.zeros((6, int(rng.integers(0, 3))))
-        for column in limits.T:
-            column[rng.integers(0, 6)] = rng.choice([-1.0, 1.0])
+        count = int(rng.integers(0, 3))
+        limits = np.zeros((6, count))
+        limits[rng.choice(6, size=count, replace=False), np.arange(count)] = rng.choice(
+            [-1.0, 1.0], size=count)
         out.append(dataclasses.replace(block, limit_map=limits))
     return out
 

@@ -34,9 +34,12 @@ Numerics (measured on the paper gripper's pools, 140–10 000 grasps): near the 
 normal equations lose digits, so once the gap is below ``_ENDGAME`` the products are recomputed
 exactly and each direction gets iterative refinement, on the reduced system and once on the
 ω equations; each K_j is equilibrated and inverted, and a nearly singular one (a degenerate
-grasp) gets a pseudo-inverse. Without these the primal residual stalled near 1e-7. Every
-large reduction is an ``einsum``: a threaded BLAS dot or gemv on this 2-core shared machine
-made the solve 3× slower.
+grasp) gets a pseudo-inverse. Without these the primal residual stalled near 1e-7. The
+start scales the floor of each grasp's duals by its own data and lifts a grasp whose
+complementarity starts far below the pool's: a grasp whose joint torques its equilibrium
+fixes has a zero least-norm dual, and without these the default pool's route solves broke
+down at iteration 0 (``_start``). Every large reduction is an ``einsum``: a threaded BLAS
+dot or gemv on this 2-core shared machine made the solve 3× slower.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ _CONDITION_LIMIT = 1e10  # an equilibrated K_j whose inverse exceeds this goes t
 _PINV_TOL = 1e-14  # eigenvalues of an equilibrated matrix below this × the largest: dropped
 _AHEAD = 1e-2  # a gap below this × the infeasibility is held while feasibility catches up
 _LOOSE = 100.0  # a breakdown is accepted within this × the tolerance
+_CENTRED = 0.1  # a grasp starts with mean u·s at least this × the pool's mean (see _start)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -386,8 +390,10 @@ def solve_block_qp(qp: BlockQP, *, tolerance: float = 1e-8,
         terms) and of the duality gap (against max(1, objective); it bounds the objective's
         error).
     max_iterations
-        Iteration limit (the paper gripper's pools take 15–35; an infeasible pool, which
-        this method cannot certify, ends here or in a breakdown).
+        Iteration limit (the paper gripper's pools take 11–35; an infeasible pool, which
+        this method cannot certify, ends here or in a breakdown, and so does an unbounded
+        optimal set, e.g. a grasp with limit columns +e_j and −e_j, whose reactions are
+        free along a ray).
 
     Raises
     ------
@@ -476,7 +482,25 @@ def _count(x: _Iterate) -> int:
 def _start(qp: BlockQP) -> _Iterate:
     """Mehrotra's start: least-norm primal and dual points, shifted to balanced positives.
 
-    The design duals v start from the least-norm solution of the design's dual equation.
+    The shifts are per grasp (:func:`_balanced`, the floor of s relative to max |Wᵀπ|),
+    then each grasp's s is lifted to a mean u·s ≥ ``_CENTRED`` × the pool's mean μ
+    (:func:`_centred`). The design duals v start from the least-norm solution of the
+    design's dual equation, at least μ / w.
+
+    Both safeguards are for a grasp whose joint torques its equilibrium fixes: rows W in
+    the row space of C, so Wu = T Cu = T d for every feasible u (28 of the 838 grasps of
+    the paper gripper's default pool where this was found, four-contact screwdriver and
+    toy-plane grasps). Its least-norm dual s = −(I − CᵀC) Wᵀπ is zero, yet any
+    s ∈ range(Cᵀ) balances the dual equation with some y; its u is free along null(C),
+    where the objective is flat and only the barrier, of curvature s/u, holds it. With
+    the former absolute floor such a grasp started at s = 1e-8 (u ~ 0.05, the pool's
+    μ = 37), and the first corrector, asked to raise its u·s from 1e-10 to σμ, moved u by
+    −7e8 along null(C): step lengths of 5.7e-11 and 9.8e-11, breakdowns at iteration 0 of
+    both stage-1 route solves there. Measured on that pool: with both safeguards the
+    stage-1 solves take 24 and 25 iterations and the ad-hoc and stage-2 solves 19–20
+    (37–38 before); with the floor alone 26, 28 and 21; the lift alone fails on a pool
+    where every grasp is of this kind (μ itself is then at the floor). The synthetic pools
+    of bench/global_qp.py have no such grasp and keep their iteration counts.
     """
     points = []
     zeta = qp.start.copy()
@@ -486,15 +510,16 @@ def _start(qp: BlockQP) -> _Iterate:
                                             stack.target[:, nv:]), axis=1))  # Cᵀd: C u = d
         omega = stack.target - _times(stack, u) + _design_times(stack, zeta)
         omega[:, nv:] = 0.0
-        omega[:, nv:] = -_times(stack, _t_times(stack, omega))[:, nv:]  # the least-norm s
+        w_pi = _t_times(stack, omega)  # Wᵀπ
+        omega[:, nv:] = -_times(stack, w_pi)[:, nv:]  # the least-norm s
         s = -_t_times(stack, omega)
         u = u + np.maximum(-1.5 * u.min(axis=1, keepdims=True), 0.0)
         s = s + np.maximum(-1.5 * s.min(axis=1, keepdims=True), 0.0)
-        u, s = _balanced(u, s)
+        u, s = _balanced(u, s, np.abs(w_pi).max(axis=1, keepdims=True))
         points.append(_Point(u=u, s=s, omega=omega, phi_u=_times(stack, u),
                              phi_t_omega=_t_times(stack, omega)))
+    mu = _centred(points)
     w = qp.upper - _rows_times(qp, zeta)
-    mu = float(np.mean([np.mean(p.u * p.s) for p in points])) if points else 1.0
     if not w.size:
         return _Iterate(points, _Design(zeta=zeta, w=w, v=w.copy()))
     w = np.maximum(w, 1e-2 * max(float(np.abs(w).mean()), 1e-6))
@@ -506,12 +531,31 @@ def _start(qp: BlockQP) -> _Iterate:
     return _Iterate(points, _Design(zeta=zeta, w=w, v=v))
 
 
-def _balanced(u: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Mehrotra's second shift, grasp by grasp, with a floor for all-zero rows."""
+def _centred(points: Sequence[_Point]) -> float:
+    """Lift each grasp's s to a mean u·s ≥ ``_CENTRED`` μ, μ the pool's mean u·s; return μ.
+
+    The shift is added to s, not u: u = Cᵀd (shifted) meets the grasp's equalities, and the
+    grasps that need the lift are those whose s is a free choice (:func:`_start`).
+    """
+    mu = float(np.mean([np.mean(p.u * p.s) for p in points])) if points else 1.0
+    for p in points:
+        deficit = _CENTRED * mu - np.mean(p.u * p.s, axis=1, keepdims=True)
+        p.s += np.maximum(deficit, 0.0) / np.mean(p.u, axis=1, keepdims=True)
+    return float(np.mean([np.mean(p.u * p.s) for p in points])) if points else 1.0
+
+
+def _balanced(u: FloatArray, s: FloatArray,
+              dual_scale: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Mehrotra's second shift, grasp by grasp, with a floor for all-zero rows.
+
+    The floor of s is 1e-2 × the larger of max |s| and ``dual_scale`` (b, 1), max |Wᵀπ|
+    (the dual equation's terms): a grasp's least-norm s can be exactly zero (:func:`_start`).
+    """
     product = np.sum(u * s, axis=1, keepdims=True)
     sum_u, sum_s = np.sum(u, axis=1, keepdims=True), np.sum(s, axis=1, keepdims=True)
     floor_u = 1e-2 * np.maximum(np.abs(u).max(axis=1, keepdims=True), 1e-6)
-    floor_s = 1e-2 * np.maximum(np.abs(s).max(axis=1, keepdims=True), 1e-6)
+    floor_s = 1e-2 * np.maximum(np.maximum(np.abs(s).max(axis=1, keepdims=True), dual_scale),
+                                1e-6)
     u = u + np.maximum(0.5 * product / np.maximum(sum_s, 1e-300), floor_u)
     s = s + np.maximum(0.5 * product / np.maximum(sum_u, 1e-300), floor_s)
     return u, s
