@@ -8,6 +8,14 @@ from typing import Any
 
 import typer
 from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 from underact.exceptions import InputError, UnderactError
 
@@ -39,6 +47,13 @@ def make_folder(folder: Path) -> None:
 def console() -> Console:
     """Stdout console; 120 columns when not writing to a terminal (logs, pipes)."""
     return Console() if sys.stdout.isatty() else Console(width=120)
+
+
+def eta_progress() -> Progress:
+    """Progress bar with elapsed time and ETA on stderr (hidden when stderr is not a terminal)."""
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
+                    transient=True, disable=not sys.stderr.isatty())
 
 
 def print_error(err: Exception) -> None:

@@ -4,22 +4,13 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
-from underact.cli.common import make_folder
+from underact.cli.common import eta_progress, make_folder
 from underact.exceptions import InputError, ModelError
 from underact.model.hand import Hand
 
@@ -47,7 +38,7 @@ def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: floa
                             epsilon_linf=linf)
     executor = _executor(workers)
     try:
-        with _progress() as progress:
+        with eta_progress() as progress:
             task = progress.add_task("approaches", total=None)
             result = generate_pool(
                 hand_model, objects, settings=settings, executor=executor, cache_dir=cache_dir,
@@ -154,13 +145,6 @@ def _read_symmetry(path: Path, hand: Hand) -> Symmetry:
         return make_symmetry(raw["joints"], raw["rotation"], hand)
     except ModelError as err:
         raise InputError(f"{path}: {err}") from err
-
-
-def _progress() -> Progress:
-    """Progress bar with ETA on stderr (hidden when stderr is not a terminal)."""
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
-                    transient=True, disable=not sys.stderr.isatty())
 
 
 def _executor(workers: int) -> Executor | None:

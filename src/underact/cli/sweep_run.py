@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import io
-import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -12,18 +11,10 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.common import console, make_folder
+from underact.cli.common import console, eta_progress, make_folder
 from underact.design.sweep import GridAxis, ObjectSpec, SweepSpec, SweepTask, parse_grid
 from underact.design.sweep_run import SweepScores
 from underact.exceptions import InputError
@@ -98,13 +89,6 @@ def _whole_space_grid(space: Any) -> str:
     return ",".join(f"{p.name}={p.low!r};{p.high!r}" for p in space.parameters)
 
 
-def _progress() -> Progress:
-    """Progress bar with ETA on stderr (hidden when stderr is not a terminal)."""
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
-                    transient=True, disable=not sys.stderr.isatty())
-
-
 def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     """Run (or resume) the sweep into OUT and write its summary, tables and figure."""
     from underact.design.executors import describe_executor, executor_slots, open_executor
@@ -117,7 +101,8 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     store_path = out / "results.sqlite"
     with open_executor(workers=options.workers, scheduler=options.scheduler,
                        local_cluster=options.local_cluster) as executor, \
-            open_sweep_store(spec, store_path, resume=options.resume) as store, _progress() as bar:
+            open_sweep_store(spec, store_path, resume=options.resume) as store, \
+            eta_progress() as bar:
         where = describe_executor(executor)
         total = len(spec.designs) * pool.size
         err.print(f"sweep: {len(spec.designs)} designs × {pool.size} approaches = {total} "
