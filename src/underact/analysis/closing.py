@@ -71,8 +71,9 @@ from underact.model.scene import DEFAULT_TOUCH_DISTANCE, DetectedContact, Scene
 from underact.typed import BoolArray, FloatArray
 
 __all__ = ["ClosingSnapshot", "ClosingTrace", "TendonClosing", "TendonClosingSettings",
-           "TendonMechanism", "analyse_traces", "close_underactuated", "closing_force",
-           "closing_grasps", "closing_outcome", "lever_bounds", "trace_closing"]
+           "TendonMechanism", "analyse_prepared", "analyse_traces", "close_underactuated",
+           "closing_force", "closing_grasps", "closing_outcome", "lever_bounds",
+           "trace_closing"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -376,14 +377,18 @@ def analyse_traces(hand: Hand, traces: Sequence[ClosingTrace], *, grasp_object: 
     batch (:func:`~underact.analysis.equilibrium.analyze_grasps`); an analysis that cannot be
     answered is recorded as ``indeterminate`` (never raised), its report saying why.
     """
+    prepared = [closing_grasps(trace, hand, grasp_object=grasp_object, mu=mu, grasp_id=grasp_id)
+                for trace, grasp_id in zip(traces, grasp_ids, strict=True)]
+    return analyse_prepared(hand, traces, prepared, settings=settings)
+
+
+def analyse_prepared(hand: Hand, traces: Sequence[ClosingTrace],
+                     prepared: Sequence[tuple[list[Grasp], list[GivenTension]]], *,
+                     settings: TendonClosingSettings | None = None) -> list[TendonClosing]:
+    """:func:`analyse_traces` with each trace's :func:`closing_grasps` already built."""
     settings = settings or TendonClosingSettings()
-    grasps: list[Grasp] = []
-    actuations: list[GivenTension] = []
-    for trace, grasp_id in zip(traces, grasp_ids, strict=True):
-        more_grasps, more_actuations = closing_grasps(trace, hand, grasp_object=grasp_object,
-                                                      mu=mu, grasp_id=grasp_id)
-        grasps += more_grasps
-        actuations += more_actuations
+    grasps = [g for trace_grasps, _ in prepared for g in trace_grasps]
+    actuations = [a for _, trace_actuations in prepared for a in trace_actuations]
     groups: dict[tuple[float, ...], list[int]] = {}
     for index, actuation in enumerate(actuations):
         groups.setdefault(tuple(actuation.forces.values()), []).append(index)
@@ -395,11 +400,10 @@ def analyse_traces(hand: Hand, traces: Sequence[ClosingTrace], *, grasp_object: 
         for index, result in zip(members, batch, strict=True):
             results[index] = result
     outcomes, first = [], 0
-    for trace in traces:
-        count = len(trace.snapshots_to_analyse())
-        own = [r for r in results[first:first + count] if r is not None]
+    for trace, (trace_grasps, _) in zip(traces, prepared, strict=True):
+        own = [r for r in results[first:first + len(trace_grasps)] if r is not None]
         outcomes.append(closing_outcome(trace, own))
-        first += count
+        first += len(trace_grasps)
     return outcomes
 
 

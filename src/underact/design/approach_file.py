@@ -28,7 +28,7 @@ from typing import Any
 
 from underact.design.sweep import ObjectSpec
 from underact.exceptions import InputError
-from underact.model.file_fields import Where, check_fields, get_field
+from underact.model.file_fields import Where, check_fields, get_field, read_text
 from underact.model.objects import Unit, get_object
 
 __all__ = ["VERSION", "ApproachFile", "approach_file_document", "load_approach_file"]
@@ -56,11 +56,7 @@ def load_approach_file(path: str | Path) -> ApproachFile:
     path = Path(path)
     where = Where(str(path), kind=InputError)
     try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise InputError(f"{path}: approach file not found") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{path}: cannot read: {err}") from err
+        document = json.loads(read_text(path, "approach file"))
     except json.JSONDecodeError as err:
         raise InputError(f"{path}: invalid JSON: {err}") from err
     if not isinstance(document, dict):

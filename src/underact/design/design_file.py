@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from underact.exceptions import InputError
+from underact.model.file_fields import read_text
 
 __all__ = ["DesignParameter", "DesignSpace", "load_design"]
 
@@ -170,11 +171,7 @@ def load_design(path: str | Path) -> DesignSpace:
     path = Path(path)
     source = str(path)
     try:
-        document = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise InputError(f"{source}: design file not found") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{source}: cannot read: {err}") from err
+        document = tomllib.loads(read_text(path, "design file"))
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{source}: invalid TOML: {err}") from err
     _check_fields(document, _TOP_FIELDS, source, "top level")

@@ -183,17 +183,13 @@ class SweepStore:
                                  "continue it, or choose another --out")
         else:
             _create(path, run_hash=run_hash, inputs_text=inputs_text, columns=columns)
-        _check_header(path)
-        conn = _connect(path, read_only=False)
-        opened = False
+        store = cls._attach(path, read_only=False)
         try:
-            store = cls._from_meta(conn, path, _read_meta(conn, path), read_only=False)
             _check_same_run(store, path, columns=columns, run_hash=run_hash,
                             inputs_text=inputs_text)
-            opened = True
-        finally:
-            if not opened:
-                conn.close()
+        except BaseException:
+            store.close()
+            raise
         return store
 
     @classmethod
@@ -211,16 +207,18 @@ class SweepStore:
         path = Path(path)
         if not path.is_file():
             raise InputError(f"{path}: no such sweep store")
+        return cls._attach(path, read_only=True)
+
+    @classmethod
+    def _attach(cls, path: Path, *, read_only: bool) -> SweepStore:
+        """Connect to an existing store file and read its meta (closed again on failure)."""
         _check_header(path)
-        conn = _connect(path, read_only=True)
-        opened = False
+        conn = _connect(path, read_only=read_only)
         try:
-            store = cls._from_meta(conn, path, _read_meta(conn, path), read_only=True)
-            opened = True
-        finally:
-            if not opened:
-                conn.close()
-        return store
+            return cls._from_meta(conn, path, _read_meta(conn, path), read_only=read_only)
+        except BaseException:
+            conn.close()
+            raise
 
     @classmethod
     def _from_meta(cls, conn: sqlite3.Connection, path: Path, meta: dict[str, str], *,

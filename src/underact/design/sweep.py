@@ -37,7 +37,7 @@ from underact.analysis.closing import (
     TendonClosing,
     TendonClosingSettings,
     TendonMechanism,
-    analyse_traces,
+    analyse_prepared,
     closing_force,
     closing_grasps,
     trace_closing,
@@ -209,6 +209,8 @@ class SweepSpec:
         names = [o.source for o in self.objects]
         if not names or len(set(names)) != len(names):
             raise InputError(f"sweep objects must be unique and at least one, got {names}")
+        if self.force is None:  # resolved once: every task and the inputs hash read it
+            object.__setattr__(self, "force", closing_force(TendonMechanism(self.hand)))
 
     @property
     def designs(self) -> FloatArray:
@@ -216,9 +218,9 @@ class SweepSpec:
         return design_grid(self.grid)
 
     def closing_force(self) -> float:
-        """[N]: the force every design closes with."""
-        return self.force if self.force is not None else closing_force(
-            TendonMechanism(self.hand))
+        """[N]: the force every design closes with (resolved at construction)."""
+        assert self.force is not None
+        return self.force
 
     def inputs(self) -> dict[str, Any]:
         """The inputs as plain JSON (hashed by the store; compared on resume)."""
@@ -411,24 +413,22 @@ def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
                for i, approach in zip(task.approaches, approaches, strict=True)]
     outcomes: list[tuple[Any, ...]] = [("missed", 0, 0, 0, 0, 0.0, None, force, None)] * len(
         touches)
-    traced = []
+    traced, prepared = [], []
     for k, touch in enumerate(touches):
         if touch is None:
             continue
         grasp_id = f"{obj.name}_{approaches[k].id}_d{task.design}"
         try:  # an input the analysis refuses (e.g. a degenerate contact) fails this row only
             trace = trace_closing(scene, touch, mechanism, force=force, settings=spec.closing)
-            closing_grasps(trace, mechanism.hand, grasp_object=grasp_object, mu=obj.mu,
-                           grasp_id=grasp_id)
+            prepared.append(closing_grasps(trace, mechanism.hand, grasp_object=grasp_object,
+                                           mu=obj.mu, grasp_id=grasp_id))
         except UnderactError as err:
             outcomes[k] = ("error", 0, 0, 0, 0, None, None, force,
                            f"{grasp_id}: {type(err).__name__}: {err}")
             continue
         traced.append((k, trace))
-    closings = analyse_traces(mechanism.hand, [t for _, t in traced], grasp_object=grasp_object,
-                              mu=obj.mu, settings=spec.closing,
-                              grasp_ids=[f"{obj.name}_{approaches[k].id}_d{task.design}"
-                                         for k, _ in traced])
+    closings = analyse_prepared(mechanism.hand, [t for _, t in traced], prepared,
+                                settings=spec.closing)
     for (k, _), closing in zip(traced, closings, strict=True):
         outcomes[k] = _outcome(closing, force)
     return [(task.design, offset + i, *task.values, obj.name, approach.id, *outcome)

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Callable, Mapping, Set
+from pathlib import Path
 from typing import Any, TypeVar
 
 from underact.exceptions import GraspFileError, InputError, format_choices
 
-__all__ = ["Where", "check_fields", "get_field", "guarded", "numbers"]
+__all__ = ["Where", "check_fields", "get_field", "guarded", "numbers", "read_text"]
 
 _T = TypeVar("_T")
 
@@ -76,3 +77,13 @@ def numbers(value: Any, n: int, where: Where) -> list[float]:
     return [float(v) for v in value]
 
 
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of ``path``; missing or unreadable → InputError naming it and ``what``."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise InputError(f"{path}: {what} not found") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: cannot read: {err}") from err
