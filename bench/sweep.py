@@ -2,17 +2,21 @@
 
 Runs the built-in SDM study (``underact.design.sweep_builtin``) on a subset — ``--designs`` grid
 points × ``--approaches`` per object on the paper's five objects — through ``run_sweep`` into a
-throw-away store, on 1 worker (in this process) and on 2 local worker processes, and prints
-evaluations/s against the paper's 20 000 evaluations per object in 15 minutes (≈ 22 /s) and the
-1 → 2 worker scaling.
+throw-away store, and prints evaluations/s against the paper's 20 000 evaluations per object in
+15 minutes (≈ 22 /s) and the 1 → 2 worker scaling. Configurations (``--workers``):
 
-Each executor first runs a warm-up sweep of one design (workers import underact, load the objects
-and compute every approach's first touch, which all designs share); the timed sweep then runs
-the other designs on the same, warm workers. Both times are printed.
+* ``serial``: in the driver process, as ``underact sweep --workers 1`` runs;
+* ``N``: N local worker processes (the 1 → 2 scaling compares these two, measured alike: task
+  pickling, result streaming and the driver's store writes included).
 
-    .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches = 2 000
+Every configuration runs in a fresh Python process (nothing warm is inherited from another) and
+first runs a warm-up sweep of one design (workers import underact, compile the distance loops,
+load the objects and compute every approach's first touch, which all designs share); the timed
+sweep then runs the other designs on the same, warm workers. Both times are printed.
+
+    .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches × 5 objects
     .venv/bin/python bench/sweep.py --quick          # 4 designs × 50 approaches
-    .venv/bin/python bench/sweep.py --designs 20 --approaches 100 --workers 1 2
+    .venv/bin/python bench/sweep.py --designs 20 --approaches 100 --workers serial 1 2
     .venv/bin/python bench/sweep.py --memory 1000000  # driver peak RSS for 10^6 (stub) rows
 """
 
@@ -22,9 +26,12 @@ import argparse
 import json
 import os
 import platform
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 PAPER_RATE = 20_000 / (15 * 60)  # evaluations per second in the paper (one object, 15 min)
 
@@ -38,7 +45,9 @@ def _grid(designs: int) -> str:
             f"stiffness_ratio={';'.join(map(str, sorted(set(stiffness))))}")
 
 
-def _measure(workers: int, designs: int, approaches: int, folder: Path) -> dict[str, float]:
+def _measure(workers: str, designs: int, approaches: int, folder: Path) -> dict[str, object]:
+    from concurrent.futures import Executor, ProcessPoolExecutor
+
     from underact.design.executors import open_executor
     from underact.design.sweep_builtin import builtin_sweep
     from underact.design.sweep_run import open_sweep_store, run_sweep, spec_pool
@@ -47,19 +56,30 @@ def _measure(workers: int, designs: int, approaches: int, folder: Path) -> dict[
                               approaches_per_object=approaches)
     spec = builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches)
     pool = spec_pool(spec)
+    count = 1 if workers == "serial" else int(workers)
     start = time.perf_counter()
-    with open_executor(workers=workers) as executor:
-        with open_sweep_store(warm_spec, folder / f"warm{workers}.sqlite",
-                              resume=False) as store:
+    executor: Executor
+    with (open_executor(workers=1) if workers == "serial"
+          else ProcessPoolExecutor(max_workers=count)) as executor:
+        with open_sweep_store(warm_spec, folder / "warm.sqlite", resume=False) as store:
             warm = run_sweep(warm_spec, store, executor=executor, pool=pool,
-                             max_in_flight=4 * workers)
-        with open_sweep_store(spec, folder / f"timed{workers}.sqlite", resume=False) as store:
+                             max_in_flight=4 * count)
+        with open_sweep_store(spec, folder / "timed.sqlite", resume=False) as store:
             timed = run_sweep(spec, store, executor=executor, pool=pool,
-                              max_in_flight=4 * workers)
+                              max_in_flight=4 * count)
     total = time.perf_counter() - start
     return {"workers": workers, "evaluations": timed.computed, "seconds": timed.seconds,
             "rate": timed.rate, "warmup_seconds": warm.seconds,
             "total_rate": (timed.computed + warm.computed) / total}
+
+
+def _fresh_process(workers: str, designs: int, approaches: int) -> dict[str, Any]:
+    """One configuration measured in a new Python process (JSON on its last stdout line)."""
+    command = [sys.executable, __file__, "--one", workers, "--designs", str(designs),
+               "--approaches", str(approaches)]
+    done = subprocess.run(command, check=True, capture_output=True, text=True)
+    row: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return row
 
 
 def _stub_rows(task: object) -> list[tuple[object, ...]]:
@@ -105,7 +125,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--designs", type=int, default=10)
     parser.add_argument("--approaches", type=int, default=200, help="per object")
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--workers", nargs="+", default=["serial", "1", "2"],
+                        help="configurations: 'serial' (in the driver) or a number of worker "
+                             "processes (default: serial 1 2)")
+    parser.add_argument("--one", help=argparse.SUPPRESS)  # run one configuration, print JSON
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--memory", type=int, metavar="N",
@@ -117,23 +140,27 @@ def main() -> None:
         return
     if args.quick:
         args.designs, args.approaches = 4, 50
+    if args.one:
+        with tempfile.TemporaryDirectory() as folder:
+            print(json.dumps(_measure(args.one, args.designs, args.approaches, Path(folder))))
+        return
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}")
     print(f"SDM study subset: {args.designs} designs × {args.approaches} approaches × 5 objects")
-    results = []
-    with tempfile.TemporaryDirectory() as folder:
-        for workers in args.workers:
-            row = _measure(workers, args.designs, args.approaches, Path(folder))
-            results.append(row)
-            print(f"{workers} worker(s): {row['evaluations']} evaluations in "
-                  f"{row['seconds']:.1f} s = {row['rate']:.0f} /s "
-                  f"(×{row['rate'] / PAPER_RATE:.0f} the paper's {PAPER_RATE:.0f} /s); warm-up "
-                  f"{row['warmup_seconds']:.1f} s, {row['total_rate']:.0f} /s including it")
-    if len(results) > 1:
-        base = results[0]["rate"]
-        for row in results[1:]:
-            print(f"scaling {results[0]['workers']} → {row['workers']} workers: "
-                  f"×{row['rate'] / base:.2f}")
+    results = {}
+    for workers in args.workers:
+        row = _fresh_process(workers, args.designs, args.approaches)
+        results[workers] = row
+        label = "serial (in the driver)" if workers == "serial" else f"{workers} worker process(es)"
+        print(f"{label}: {row['evaluations']} evaluations in "
+              f"{row['seconds']:.1f} s = {row['rate']:.0f} /s "
+              f"(×{row['rate'] / PAPER_RATE:.0f} the paper's {PAPER_RATE:.0f} /s); warm-up "
+              f"{row['warmup_seconds']:.1f} s, {row['total_rate']:.0f} /s including it")
+    if "1" in results:
+        for workers, row in results.items():
+            if workers not in ("serial", "1"):
+                print(f"scaling 1 → {workers} worker processes: "
+                      f"×{row['rate'] / results['1']['rate']:.2f}")
     print("targets (issue 5): ≥ 2 000 evaluations/s on 2 cores (≥ 100× the paper), "
           "≥ 1.8× from one to two workers")
     if args.json:

@@ -17,6 +17,7 @@ from underact import (
     load_demo,
 )
 from underact.analysis import build_equilibrium_problem, build_equilibrium_problems
+from underact.exceptions import ProblemDefinitionError
 
 
 def test_batched_problems_equal_single_problems():
@@ -289,3 +290,23 @@ def test_forces_are_nan_wherever_no_optimum_is_claimed(monkeypatch):
             else:
                 assert np.all(np.isfinite(result.x))
     assert slipping >= 2
+
+
+def test_per_grasp_given_tensions_equal_each_grasps_own_analysis():
+    """One GivenTension per grasp (the instants of a closing): every number as if alone."""
+    hand, grasps, _ = demo_variants(5, 24)
+    forces = [GivenTension({"hand": 5.0 + 1.5 * i}) for i in range(len(grasps))]
+    single = [analyze_grasp(hand, g, actuation=a, on_failure="record")
+              for g, a in zip(grasps, forces, strict=True)]
+    assert_same_results(analyze_grasps(hand, grasps, actuation=forces, chunk_size=7), single)
+    assert len({r.verdict for r in single}) > 1
+
+
+def test_per_grasp_actuations_must_be_given_tensions_one_per_grasp():
+    hand, grasps, _ = random_batch(3, 4)
+    name = hand.actuator_names[0]
+    with pytest.raises(ProblemDefinitionError, match="3 actuations for 4 grasps"):
+        analyze_grasps(hand, grasps, actuation=[GivenTension({name: 1.0})] * 3)
+    with pytest.raises(ProblemDefinitionError, match="GivenTension.*TotalTension"):
+        analyze_grasps(hand, grasps, actuation=[GivenTension({name: 1.0})] * 3
+                       + [TotalTension(2.0)])

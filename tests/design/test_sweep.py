@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import random
+import threading
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -260,11 +261,24 @@ def test_score_sweep_with_no_stable_grasp_at_all_is_zero_not_nan(tmp_path: Path)
 def test_two_local_processes_give_the_serial_rows(tmp_path: Path,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     spec = _spec(block=2)  # 16 tasks
-    monkeypatch.setattr(sweep_module, "_CACHE", [])  # forked workers start cold
+    monkeypatch.setattr(sweep_module, "_CACHE", threading.local())  # forked workers start cold
     parallel = _run(spec, tmp_path / "parallel.sqlite", workers=2)
     serial = _run(spec, tmp_path / "serial.sqlite", workers=1)
     assert len(serial) == len(spec.designs) * 2 * 4
     assert parallel == serial
+
+
+def test_threads_of_one_worker_give_the_serial_rows(tmp_path: Path) -> None:
+    """A Dask worker started without ``--nthreads 1`` runs tasks in threads: each thread keeps
+    its own scenes and hands (they hold MuJoCo scratch data), so the rows stay the serial ones."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    spec = _spec(block=2)
+    with open_sweep_store(spec, tmp_path / "threads.sqlite", resume=False) as store, \
+            ThreadPoolExecutor(max_workers=3) as executor:
+        run_sweep(spec, store, executor=executor)
+        threaded = list(store.iter_rows())
+    assert threaded == _run(spec, tmp_path / "serial.sqlite", workers=1)
 
 
 def _as_stored(rows: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
@@ -282,7 +296,7 @@ def test_a_tasks_rows_do_not_depend_on_what_its_worker_ran_before(
     tasks = list(sweep_tasks(spec, pool))
 
     def rows_in(order: list[int]) -> dict[int, list[tuple[Any, ...]]]:
-        monkeypatch.setattr(sweep_module, "_CACHE", [])  # a fresh worker
+        monkeypatch.setattr(sweep_module, "_CACHE", threading.local())  # a fresh worker
         return {i: _as_stored(evaluate_task(tasks[i])) for i in order}
 
     forward = rows_in(list(range(len(tasks))))
@@ -318,12 +332,12 @@ def test_a_worker_serving_two_sweeps_in_turn_gives_each_its_own_rows(
     # Sweeps of the same hand, objects and pool share a worker's cache (a Dask worker serves
     # sweep after sweep). Its design entries were keyed by the grid values alone, so a sweep of
     # stiffness_ratio=0.2 after one of torque_ratio=0.2 reused the torque-ratio variant.
-    monkeypatch.setattr(sweep_module, "_CACHE", [])
+    monkeypatch.setattr(sweep_module, "_CACHE", threading.local())
     first = _spec(grid="torque_ratio=0.2", objects=("glass",), approaches=4)
     second = _spec(grid="stiffness_ratio=0.2", objects=("glass",), approaches=4)
     assert first.pool_inputs() == second.pool_inputs()
     _run(first, tmp_path / "first.sqlite", workers=1)
     warm = _run(second, tmp_path / "warm.sqlite", workers=1)
-    monkeypatch.setattr(sweep_module, "_CACHE", [])
+    monkeypatch.setattr(sweep_module, "_CACHE", threading.local())
     cold = _run(second, tmp_path / "cold.sqlite", workers=1)
     assert warm == cold

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from underact.exceptions import GeometryError
+from underact.exceptions import GeometryError, ProblemDefinitionError
 from underact.model.collision import CollisionPart
 from underact.model.hand import Hand
 from underact.model.household import builtin_object
@@ -186,3 +186,64 @@ def test_body_distances_are_exact_within_the_margin_and_never_too_large() -> Non
                 assert distances[body] == pytest.approx(true, abs=1e-9)
                 checked += 1
     assert checked > 10
+
+
+def test_native_distances_equal_the_python_loop() -> None:
+    """The compiled loop calls the same MuJoCo function: identical numbers, subsets, horizons."""
+    from underact.model._native_distance import native_distances
+    from underact.model.builtin_hands import load_hand
+    from underact.model.objects import get_object
+
+    if native_distances() is None:
+        pytest.skip("libmujoco cannot be loaded through ctypes on this platform")
+    hand = load_hand("sdm")
+    scene = Scene(hand, get_object("mug").collision_parts(), object_name="mug", margin=0.02)
+    rng = np.random.default_rng(11)
+    compared = touching = 0
+    for _ in range(60):
+        quaternion = rng.normal(size=4)
+        pose = Pose(rng.uniform(-0.12, 0.12, 3), quaternion / np.linalg.norm(quaternion))
+        scene.place(pose, rng.uniform(-0.2, 1.5, hand.nv))
+        bodies = rng.random(scene.model.nbody) < 0.6
+        horizon = rng.uniform(0.0, 0.03, scene.model.nbody)
+        found = []
+        for native in (True, False):
+            scene.native = native
+            found.append((scene.body_distances(bodies, horizon), scene.body_distances(),
+                          scene._touching_pairs(0.004)))
+        scene.native = True
+        (subset, every, pairs), (subset_py, every_py, pairs_py) = found
+        np.testing.assert_array_equal(subset, subset_py)
+        np.testing.assert_array_equal(every, every_py)
+        for native_array, python_array in zip(pairs, pairs_py, strict=True):
+            np.testing.assert_array_equal(native_array, python_array)
+        compared += int(np.isfinite(every).sum())
+        touching += len(pairs[1])
+    assert compared > 100 and touching > 5
+
+
+def test_detected_contacts_become_the_contacts_the_constructor_makes() -> None:
+    """to_contact skips re-checking only arrays _merge checked and froze; hand-made ones are
+    checked by the Contact constructor."""
+    from underact.model.grasp import Contact
+    from underact.model.scene import DetectedContact
+
+    hand = _pinch_hand()
+    scene = _box_scene(hand)
+    travel = 0.075 - HALF[0] - PAD_RADIUS - 0.0002
+    scene.place(Pose(np.array([0.0, 0.005, 0.06])), np.array([travel, -travel]))
+    detected = scene.detect_contacts()
+    assert len(detected) == 2
+    for found in detected:
+        assert not found.point.flags.writeable and not found.normal.flags.writeable
+        fast = found.to_contact(0.7)
+        checked = Contact(body=found.body, point=found.point.copy(),
+                          normal=found.normal.copy(), mu=0.7)
+        assert fast == checked
+        assert type(fast.type) is type(checked.type) and fast.torsional_mu == 0.0
+        with pytest.raises(ProblemDefinitionError, match="mu"):
+            found.to_contact(-0.1)
+    made = DetectedContact(body="left_pad", point=np.array([0.0, np.nan, 0.0]),
+                           normal=np.array([1.0, 0.0, 0.0]), distance=0.0)
+    with pytest.raises(GeometryError, match="finite"):
+        made.to_contact(0.5)

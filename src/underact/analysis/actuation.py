@@ -104,12 +104,36 @@ class ActuationBlocks:
 
     mode: str
     num_free: int
-    offset: FloatArray  # (n_actuator,) a_0 [N]
+    offset: FloatArray  # (n_actuator,) a_0 [N], or (B, n_actuator) per grasp (given tensions)
     extra_actuator: FloatArray  # (r, n_free) coefficients of a' in the extra rows
     extra_rhs: FloatArray  # (r,) [N]
     slack_rows: IntArray  # actuators with a finite upper bound (last rows of the extra block)
-    tension_scale: float  # [N]
-    tension_floor: float  # [N] least total tension any admissible actuation applies
+    tension_scale: float | FloatArray  # [N], or (B,) per grasp
+    tension_floor: float | FloatArray  # [N] least total tension any admissible actuation
+    # applies, or (B,) per grasp
+
+
+def build_grasp_actuation_blocks(actuations: Sequence[ActuationMode], names: tuple[str, ...],
+                                 ratio: FloatArray) -> ActuationBlocks:
+    """Blocks of a batch whose grasps each have their own given tensions (offset (B, n_act)).
+
+    Raises
+    ------
+    ProblemDefinitionError
+        A mode other than :class:`GivenTension` (their variables differ per mode), or as
+        :func:`build_actuation_blocks`.
+    """
+    others = sorted({type(a).__name__ for a in actuations if not isinstance(a, GivenTension)})
+    if others:
+        raise ProblemDefinitionError("per-grasp actuations must all be GivenTension; got "
+                                     f"{others}")
+    blocks = [build_actuation_blocks(a, names, ratio) for a in actuations]
+    none = np.zeros(0, dtype=np.intp)
+    return ActuationBlocks("given", 0, np.array([b.offset for b in blocks]).reshape(
+                               len(blocks), len(names)),
+                           np.zeros((0, 0)), np.zeros(0), none,
+                           np.array([b.tension_scale for b in blocks], dtype=float),
+                           np.array([b.tension_floor for b in blocks], dtype=float))
 
 
 def build_actuation_blocks(actuation: ActuationMode, names: tuple[str, ...],

@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from underact.analysis._closing_native import native_path
 from underact.analysis.actuation import GivenTension
 from underact.analysis.closing_steps import Closer, ClosingSnapshot, State, lever_bounds
 from underact.analysis.equilibrium import analyze_grasp, analyze_grasps
@@ -347,6 +348,15 @@ def trace_closing(scene: Scene, base_pose: Pose, mechanism: TendonMechanism, *,
         raise ProblemDefinitionError(f"closing force must be > 0 N, got {force!r}")
     forces = np.full(len(mechanism.hand.actuator_names), a_max)
     closer = Closer(scene, base_pose, mechanism, forces, settings)
+    native = None if settings.record_trajectory else native_path(closer)
+    if native is not None:
+        return ClosingTrace(
+            base_pose=base_pose,
+            events=tuple(closer.record(float(ramp), q, touched) for ramp, q, touched
+                         in zip(native.ramps, native.postures, native.touched, strict=True)),
+            final=closer.record(native.ramp, native.posture,
+                                np.zeros(scene.model.nbody, dtype=bool)),
+            trajectory=None, steps=native.queries)
     events: list[ClosingSnapshot] = []
     state = State(ramp=0.0, q=mechanism.rest.copy(),
                    blocked=np.zeros(len(mechanism.rest), dtype=bool))
@@ -371,11 +381,11 @@ def trace_closing(scene: Scene, base_pose: Pose, mechanism: TendonMechanism, *,
 def analyse_traces(hand: Hand, traces: Sequence[ClosingTrace], *, grasp_object: GraspObject,
                    mu: float, grasp_ids: Sequence[str],
                    settings: TendonClosingSettings | None = None) -> list[TendonClosing]:
-    """Analyse many traces of one hand on one object, batching instants of equal force.
+    """Analyse many traces of one hand on one object in one batch.
 
-    Every trace's final instant is at the same closing force, so those analyses run as one
-    batch (:func:`~underact.analysis.equilibrium.analyze_grasps`); an analysis that cannot be
-    answered is recorded as ``indeterminate`` (never raised), its report saying why.
+    Every instant's analysis (:func:`~underact.analysis.equilibrium.analyze_grasps`, each with
+    its own actuator forces) runs in one batch; an analysis that cannot be answered is recorded
+    as ``indeterminate`` (never raised), its report saying why.
     """
     prepared = [closing_grasps(trace, hand, grasp_object=grasp_object, mu=mu, grasp_id=grasp_id)
                 for trace, grasp_id in zip(traces, grasp_ids, strict=True)]
@@ -389,20 +399,12 @@ def analyse_prepared(hand: Hand, traces: Sequence[ClosingTrace],
     settings = settings or TendonClosingSettings()
     grasps = [g for trace_grasps, _ in prepared for g in trace_grasps]
     actuations = [a for _, trace_actuations in prepared for a in trace_actuations]
-    groups: dict[tuple[float, ...], list[int]] = {}
-    for index, actuation in enumerate(actuations):
-        groups.setdefault(tuple(actuation.forces.values()), []).append(index)
-    results: list[EquilibriumResult | None] = [None] * len(grasps)
-    for members in groups.values():
-        batch = analyze_grasps(hand, [grasps[i] for i in members],
-                               actuation=actuations[members[0]], backend=settings.backend,
-                               friction_edges=settings.friction_edges, on_failure="record")
-        for index, result in zip(members, batch, strict=True):
-            results[index] = result
+    results = analyze_grasps(hand, grasps, actuation=actuations, backend=settings.backend,
+                             friction_edges=settings.friction_edges,
+                             on_failure="record") if grasps else []
     outcomes, first = [], 0
     for trace, (trace_grasps, _) in zip(traces, prepared, strict=True):
-        own = [r for r in results[first:first + len(trace_grasps)] if r is not None]
-        outcomes.append(closing_outcome(trace, own))
+        outcomes.append(closing_outcome(trace, results[first:first + len(trace_grasps)]))
         first += len(trace_grasps)
     return outcomes
 

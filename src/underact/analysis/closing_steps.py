@@ -96,12 +96,16 @@ class Closer:
         return self.distances
 
     def snapshot(self, state: State, touched: BoolArray) -> ClosingSnapshot:
-        """Place the state and record it with its contacts."""
-        scene = self.scene
+        """Place the state (its distances then guide the next step) and record it."""
         self.place(state.q)
+        return self.record(state.ramp, state.q, touched)
+
+    def record(self, ramp: float, q: FloatArray, touched: BoolArray) -> ClosingSnapshot:
+        """The hand at force fraction ``ramp`` and posture q (nv,), with its contacts."""
+        scene = self.scene
+        scene.place(self.pose, q)
         contacts = scene.detect_contacts(touch_distance=1.5 * self.settings.touch_distance)
-        return ClosingSnapshot(ramp=state.ramp, forces=state.ramp * self.forces,
-                               joint_values=state.q.copy(),
+        return ClosingSnapshot(ramp=ramp, forces=ramp * self.forces, joint_values=q.copy(),
                                touched=tuple(scene.body_names[b] for b in np.flatnonzero(touched)),
                                contacts=tuple(contacts))
 

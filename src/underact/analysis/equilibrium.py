@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Literal
 
 from underact.analysis.actuation import ActuationMode
@@ -19,7 +19,7 @@ from underact.analysis.result import (
     build_batch_results,
     build_result,
 )
-from underact.exceptions import SolverError
+from underact.exceptions import ProblemDefinitionError, SolverError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.solvers import DEFAULT_BACKEND, QPBackend, QPSolution, make_backend
@@ -120,7 +120,7 @@ def analyze_grasps(
     hand: Hand,
     grasps: Iterable[Grasp],
     *,
-    actuation: ActuationMode,
+    actuation: ActuationMode | Sequence[ActuationMode],
     backend: str = DEFAULT_BACKEND,
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
@@ -132,13 +132,20 @@ def analyze_grasps(
 
     The contact algebra is vectorised per chunk of ``chunk_size`` grasps, one backend instance
     serves all, and solver failures are recorded as ``indeterminate`` by default.
+    ``actuation`` is one mode for all grasps, or one
+    :class:`~underact.analysis.actuation.GivenTension` per grasp (e.g. the forces of the
+    instants of a closing); each result is the same as the grasp's own analysis.
     """
     solver = make_backend(backend, tolerances=tolerances)
     results: list[EquilibriumResult] = []
     pending = list(grasps)
+    per_grasp = actuation if isinstance(actuation, Sequence) else None
+    if per_grasp is not None and len(per_grasp) != len(pending):
+        raise ProblemDefinitionError(f"{len(per_grasp)} actuations for {len(pending)} grasps")
     for start in range(0, len(pending), chunk_size):
         batch = build_equilibrium_batch(
-            hand, pending[start:start + chunk_size], actuation=actuation,
+            hand, pending[start:start + chunk_size],
+            actuation=actuation if per_grasp is None else per_grasp[start:start + chunk_size],
             friction_edges=friction_edges, tolerances=tolerances)
         for result in build_batch_results(batch, _solve_batch(batch, solver)):
             _check_answered(result, on_failure)

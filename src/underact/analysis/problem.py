@@ -34,7 +34,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from underact.analysis.actuation import ActuationBlocks, ActuationMode, build_actuation_blocks
+from underact.analysis.actuation import (
+    ActuationBlocks,
+    ActuationMode,
+    build_actuation_blocks,
+    build_grasp_actuation_blocks,
+)
 from underact.exceptions import ProblemDefinitionError
 from underact.mechanics import ContactMaps, build_contact_maps
 from underact.model.grasp import Grasp
@@ -272,11 +277,13 @@ def build_equilibrium_batch(
     hand: Hand,
     grasps: Sequence[Grasp],
     *,
-    actuation: ActuationMode,
+    actuation: ActuationMode | Sequence[ActuationMode],
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
 ) -> EquilibriumBatch:
     """:func:`build_equilibrium_problems`, keeping the stacked arrays for batch solves.
+
+    ``actuation`` is one mode for every grasp, or one :class:`GivenTension` per grasp.
 
     Raises
     ------
@@ -289,7 +296,14 @@ def build_equilibrium_batch(
         raise ProblemDefinitionError("an equilibrium batch needs at least one grasp")
     kinematics = hand.grasp_kinematics(grasps, limit_tolerance=tolerances.limit_contact)
     parts = [_GraspPart.of(g) for g in grasps]
-    blocks = build_actuation_blocks(actuation, hand.actuator_names, hand.actuation.tendon_ratio)
+    if isinstance(actuation, Sequence):
+        if len(actuation) != len(grasps):
+            raise ProblemDefinitionError(f"{len(actuation)} actuations for {len(grasps)} grasps")
+        blocks = build_grasp_actuation_blocks(actuation, hand.actuator_names,
+                                              hand.actuation.tendon_ratio)
+    else:
+        blocks = build_actuation_blocks(actuation, hand.actuator_names,
+                                        hand.actuation.tendon_ratio)
     context = _HandContext(np.array([t == "slide" for t in hand.joint_types]),
                            hand.actuation.tendon_ratio,
                            (hand.joint_names, hand.tendon_names, hand.actuator_names),
@@ -432,10 +446,9 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
 
 def _reject_trivial(parts: Sequence[_GraspPart], blocks: ActuationBlocks,
                     spring: FloatArray) -> None:
-    if blocks.tension_floor > 0:
-        return
-    for part, torque in zip(parts, spring, strict=True):
-        if not np.any(torque):
+    floors = np.broadcast_to(blocks.tension_floor, (len(parts),))
+    for part, torque, floor in zip(parts, spring, floors, strict=True):
+        if floor <= 0 and not np.any(torque):
             raise ProblemDefinitionError(
                 f"grasp {part.id!r}: the actuation admits the trivial all-zero solution (no "
                 "tendon force is required and the springs are at rest); give a tension, a "
@@ -516,7 +529,10 @@ def _equality_rows(kinematics: KinematicsBatch, maps: ContactMaps,
     equality[limits.grasp, limits.joint,
              layout.prefix + layout.betas[limits.grasp] + limits.index] = -limits.sign
     rhs = np.zeros((batch, nv + extra))
-    rhs[:, :nv] = spring - torque_map @ blocks.offset
+    if blocks.offset.ndim == 2:  # per-grasp given tensions
+        rhs[:, :nv] = spring - np.einsum("bvk,bk->bv", torque_map, blocks.offset)
+    else:
+        rhs[:, :nv] = spring - torque_map @ blocks.offset
     rhs[:, nv:] = blocks.extra_rhs
     return equality, rhs
 
@@ -544,7 +560,8 @@ def _problems(parts: Sequence[_GraspPart], qp: QPBatch, maps: ContactMaps,
         g0, g1, r0, r1 = generator_at[b], generator_at[b + 1], limit_at[b], limit_at[b + 1]
         problems.append(_new_problem(
             grasp_id=part.id, qp=qp.problems[b], mode=blocks.mode, actuation_scale=scales[b],
-            joint_row_length=row_length[b], layout=own, actuator_offset=blocks.offset,
+            joint_row_length=row_length[b], layout=own,
+            actuator_offset=blocks.offset[b] if blocks.offset.ndim == 2 else blocks.offset,
             tendon_ratio=context.tendon_ratio, limit_joint=limits.joint[r0:r1],
             limit_sign=limits.sign[r0:r1], generators=maps.generators[g0:g1],
             contact_index=local_contact[g0:g1], contact_points=part.points,

@@ -321,12 +321,12 @@ def _actuation_outcome(batch: EquilibriumBatch,
     Returns (B, n_actuator) forces a [N], (B, n_tendon) tensions δ = R a [N] and (B, nv)
     limit reactions [N·m | N] (+ pushes towards larger q).
     """
-    first = batch.problems[0]  # one hand and one actuation per batch
+    first = batch.problems[0]  # one hand and one actuation mode per batch
     size, nv = x.shape[0], first.num_joints
     if first.mode != "given":
         actuators = first.actuator_offset + x[:, batch.columns.actuator]
-    else:
-        actuators = np.tile(first.actuator_offset, (size, 1))
+    else:  # given tensions may differ per grasp
+        actuators = np.array([p.actuator_offset for p in batch.problems]).reshape(size, -1)
     columns = batch.columns
     limits = np.bincount(columns.limit_grasp * nv + batch.limit_joint,
                          weights=batch.limit_sign * x[columns.limit_grasp, columns.limit_column],

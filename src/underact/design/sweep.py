@@ -25,6 +25,7 @@ from __future__ import annotations
 import itertools
 import math
 import re
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -381,19 +382,21 @@ class _WorkerCache:
         default_factory=dict)  # keyed by the grid's names too: sweeps share a cache
 
 
-_CACHE: list[_WorkerCache] = []
+_CACHE = threading.local()  # per thread: scenes and hands are not thread-safe (a Dask worker
+# started without --nthreads 1 runs tasks in several threads)
 
 
 def _cache(spec: SweepSpec) -> _WorkerCache:
     from underact.design.store import canonical_json
 
     key = canonical_json(spec.pool_inputs())
-    if not _CACHE or _CACHE[0].key != key:
+    current: _WorkerCache | None = getattr(_CACHE, "cache", None)
+    if current is None or current.key != key:
         objects = [o.load() for o in spec.objects]
         pool = approach_pool(spec.hand, objects, per_object=spec.approaches_per_object,
                              rolls=spec.rolls)
-        _CACHE[:] = [_WorkerCache(key, pool, objects)]
-    return _CACHE[0]
+        current = _CACHE.cache = _WorkerCache(key, pool, objects)
+    return current
 
 
 def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:

@@ -6,6 +6,7 @@ analysis combines it with a :class:`~underact.model.hand.Hand`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -40,7 +41,7 @@ class ContactType(StrEnum):
 
 def _check_coefficient(value: float, what: str) -> float:
     value = float(value)
-    if not np.isfinite(value) or value < 0.0:
+    if not math.isfinite(value) or value < 0.0:
         raise ProblemDefinitionError(f"{what} must be finite and >= 0, got {value}")
     return value
 
@@ -78,15 +79,15 @@ class Contact:
 
     def __post_init__(self) -> None:
         point = _frozen(self.point, (3,), f"contact on {self.body!r}: point")
-        normal = np.array(_frozen(self.normal, (3,), f"contact on {self.body!r}: normal"))
-        norm = float(np.linalg.norm(normal))
+        normal = _frozen(self.normal, (3,), f"contact on {self.body!r}: normal")
+        norm = math.sqrt(float(normal @ normal))
         if abs(norm - 1.0) > NORMAL_UNIT_TOL:
             raise GeometryError(
                 f"contact on {self.body!r}: normal must be a unit vector, got norm {norm:.6g}"
             )
         if abs(norm - 1.0) > _RENORMALISE_ABOVE:
-            normal /= norm  # leave exact-enough unit vectors bit-for-bit (stable round trips)
-        normal.setflags(write=False)
+            normal = normal / norm  # leave exact-enough unit vectors bit-for-bit (round trips)
+            normal.setflags(write=False)
         object.__setattr__(self, "point", point)
         object.__setattr__(self, "normal", normal)
         object.__setattr__(self, "mu", _check_coefficient(self.mu, f"contact on {self.body!r}: mu"))
@@ -98,6 +99,23 @@ class Contact:
                 f"contact on {self.body!r}: torsional_mu={torsional} needs type 'soft'"
             )
         object.__setattr__(self, "torsional_mu", torsional)
+
+    @classmethod
+    def from_checked(cls, body: str, point: FloatArray, normal: FloatArray,
+                     mu: float) -> Contact:
+        """A point contact from arrays the caller has already checked, without re-checking.
+
+        For contacts made by underact itself (:class:`~underact.model.scene.DetectedContact`):
+        ``point`` and ``normal`` must be read-only (3,) float arrays, finite, the normal of
+        unit length within ``NORMAL_UNIT_TOL``; ``mu`` is still checked (it comes from the
+        caller). Anything else: use the constructor.
+        """
+        contact = object.__new__(cls)
+        for name, value in (("body", body), ("point", point), ("normal", normal),
+                            ("mu", _check_coefficient(mu, f"contact on {body!r}: mu")),
+                            ("type", ContactType.POINT), ("torsional_mu", 0.0)):
+            object.__setattr__(contact, name, value)
+        return contact
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

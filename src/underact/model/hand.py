@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import threading
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -645,5 +646,20 @@ def _hand_variant(base: Hand, edits: _Edits) -> Hand:
     return base.with_parameters(tendon_coefficients=dict(edits[0]), stiffness=dict(edits[1]))
 
 
+_UNPICKLED = threading.local()  # per thread: a Hand's MjData is scratch space of one thread
+
+
 def _hand_from_xml(xml: str, source: str) -> Hand:
-    return Hand.from_xml_string(xml, source=source)
+    """Unpickle a hand; the same MJCF in the same thread gives the same (immutable) Hand.
+
+    Workers receive the hand with every task; compiling its MJCF each time cost more than some
+    tasks' work.
+    """
+    hands: dict[tuple[str, str], Hand] = _UNPICKLED.__dict__.setdefault("hands", {})
+    key = (hashlib.sha256(xml.encode()).hexdigest(), source)
+    hand = hands.get(key)
+    if hand is None:
+        if len(hands) >= 8:
+            hands.clear()
+        hand = hands[key] = Hand.from_xml_string(xml, source=source)
+    return hand

@@ -34,7 +34,7 @@ def _frozen(values: object, shape: tuple[int, ...], what: str) -> FloatArray:
         array = np.array(values, dtype=float).reshape(shape)
     except (TypeError, ValueError) as err:
         raise GeometryError(f"{what} must be {shape} numbers, got {values!r}") from err
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise GeometryError(f"{what} must be finite, got {array.tolist()}")
     array.setflags(write=False)
     return array

@@ -9,22 +9,16 @@ bodies).
 Collision filtering: hand geoms collide with object geoms only (``contype``/``conaffinity``), so
 fingers may pass through each other but never through the object.
 
-Distances: :meth:`Scene.place` runs MuJoCo's collision with multi-point convex contacts
-(``multiccd``) **off**. With it on, the extra manifold points of a mesh pair report distances
-that overestimate the true gap by up to the detection margin, and a few slightly penetrating
-pairs are reported as apart (measured against ``mj_geomDistance`` on random poses of the SDM hand
-on CoACD meshes: up to 0.7 mm at a 5 mm margin, 14 mm at 40 mm); with it off the reported
-distance of every pair within the margin matched ``mj_geomDistance`` exactly and no penetration
-was missed. :meth:`Scene.detect_contacts` turns it back on for the contact points themselves.
-
-Unreported pairs: MuJoCo does not report every hand–object geom pair within the margin (seen on
-random SDM-hand poses over CoACD meshes: about a third of the separated capsule–mesh pairs within
-the margin, e.g. 8.6 mm from a part with a 40 mm margin, confirmed by ``mj_geomDistance`` and by
-sampling the surfaces; disabling the midphase did not change it). "Nothing reported" therefore
-does not mean "farther than the margin", and a conservative-advancement step of the margin could
-tunnel through a thin part. :meth:`Scene.body_distances` completes the picture: for a hand body
-with no reported contact, every object part whose bounding sphere comes within the margin of the
-body's geoms' spheres is measured with ``mj_geomDistance``.
+Distances: :meth:`Scene.body_distances` measures every hand-geom × object-part pair whose
+bounding volumes come within the horizon with ``mj_geomDistance`` (exact, signed), in a compiled
+loop (:mod:`underact.model._native_distance`; a Python loop where that is unavailable, and as
+the tests' reference). MuJoCo's own contact list is not used for gaps: with multi-point convex
+contacts (``multiccd``) on, the extra manifold points of a mesh pair overestimate the gap by up
+to the detection margin (measured on random poses of the SDM hand on CoACD meshes: up to 0.7 mm
+at a 5 mm margin, 14 mm at 40 mm), and with or without it MuJoCo leaves about a third of the
+separated capsule–mesh pairs within the margin unreported (e.g. 8.6 mm from a part with a 40 mm
+margin, confirmed by sampling the surfaces) — "nothing reported" does not mean "farther than the
+margin", and a conservative-advancement step of the margin could tunnel through a thin part.
 
 Contacts
 --------
@@ -47,7 +41,13 @@ import mujoco
 import numpy as np
 
 from underact.exceptions import GeometryError, ModelError
-from underact.model.grasp import Contact
+from underact.model._native_distance import (
+    contact_points,
+    merge_clusters,
+    native_distances,
+    pair_bounds,
+)
+from underact.model.grasp import NORMAL_UNIT_TOL, Contact
 from underact.model.hand import Hand
 from underact.model.pose import Pose
 from underact.typed import BoolArray, FloatArray, IntArray
@@ -92,7 +92,9 @@ class DetectedContact:
 
     def to_contact(self, mu: float) -> Contact:
         """A point contact with friction ``mu`` for the analysis."""
-        return Contact(body=self.body, point=self.point, normal=self.normal, mu=mu)
+        if self.point.flags.writeable or self.normal.flags.writeable:  # made by hand: check
+            return Contact(body=self.body, point=self.point, normal=self.normal, mu=mu)
+        return Contact.from_checked(self.body, self.point, self.normal, mu)  # by _merge
 
 
 class Scene:
@@ -110,6 +112,12 @@ class Scene:
         Label used in messages.
     margin
         [m] > 0, MuJoCo detection margin (see module docstring).
+
+    Attributes
+    ----------
+    native
+        True (default): distances from the compiled loop where available; False: the Python
+        loop (same MuJoCo calls, same numbers, slower).
     """
 
     def __init__(self, hand: Hand, parts: Sequence[CollisionPart], *, object_name: str,
@@ -121,6 +129,7 @@ class Scene:
         self.hand = hand
         self.object_name = object_name
         self.margin = float(margin)
+        self.native = True
         spec = hand.make_spec()
         _add_object(spec, parts, object_name)
         try:
@@ -148,6 +157,7 @@ class Scene:
         # a capsule is its axis segment (half length) swept by its radius; others their sphere
         self._half_lengths: FloatArray = np.where(capsule, size[:, 1], 0.0)
         self._reach: FloatArray = np.where(capsule, size[:, 0], self._radii)
+        self._aabb: FloatArray = np.ascontiguousarray(self.model.geom_aabb, dtype=float)
         self._fromto = np.zeros(6)
 
     def _configure_collisions(self) -> None:
@@ -164,86 +174,89 @@ class Scene:
 
     # ------------------------------------------------------------------ posing
     def place(self, base_pose: Pose, joint_values: FloatArray) -> None:
-        """Pose the hand and run kinematics and collision detection."""
+        """Pose the hand and run kinematics (distances and contacts are measured on demand)."""
         model, data = self.model, self.data
         model.body_pos[self._base_id] = base_pose.position
         model.body_quat[self._base_id] = base_pose.quaternion
         data.qpos[:self._nv] = joint_values
         data.qpos[self._nv:self._nv + 7] = self._object_qpos
         mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
 
     def body_distances(self, bodies: BoolArray | None = None,
                        horizon: FloatArray | float | None = None) -> FloatArray:
         """(nbody,) float, [m]: each body's distance to the object, or a lower bound of it.
 
-        MuJoCo's reported contacts, completed (module docstring) for the hand bodies in
-        ``bodies`` ((nbody,) bool; default all): exact below ``horizon`` ((nbody,) or scalar
-        [m], default the margin), and beyond it a lower bound ≥ the horizon (from the bounding
-        spheres; never more than the true distance). Bodies not asked for keep MuJoCo's values
-        (inf when it reports nothing). Reflects the last :meth:`place`. Index with MuJoCo body
-        ids of the scene (the hand's bodies keep their names; see :attr:`body_names`).
+        For the hand bodies in ``bodies`` ((nbody,) bool; default all): exact
+        (``mj_geomDistance`` of every hand geom × part pair whose bounding volumes come closer
+        than the limit) below the limit ``min(horizon, margin)`` (``horizon`` (nbody,) or scalar
+        [m], default the margin), and beyond it a lower bound ≥ the limit (never more than the
+        true distance). Bodies not asked for, and bodies without geoms, are inf. Reflects the
+        last :meth:`place`. Index with MuJoCo body ids of the scene (the hand's bodies keep
+        their names; see :attr:`body_names`).
         """
         distances = np.full(self.model.nbody, np.inf)
-        count = self.data.ncon
-        reported: set[tuple[int, int]] = set()
-        if count:
-            geoms = np.asarray(self.data.contact.geom[:count])
-            object_first = self.object_geoms[geoms[:, 0]]
-            hand_geom = np.where(object_first, geoms[:, 1], geoms[:, 0])
-            part_geom = np.where(object_first, geoms[:, 0], geoms[:, 1])
-            np.minimum.at(distances, self._body_of_geom[hand_geom],
-                          np.asarray(self.data.contact.dist[:count]))
-            reported = set(zip(hand_geom.tolist(), part_geom.tolist(), strict=True))
         hand = self._hand_geoms
         if bodies is not None:
             hand = hand[bodies[self._body_of_geom[hand]]]
-        if hand.size:
-            limit = np.minimum(np.broadcast_to(self.margin if horizon is None else horizon,
-                                               distances.shape), self.margin)
-            self._complete(distances, reported, hand, limit)
+        if not hand.size:
+            return distances
+        limit = np.minimum(np.broadcast_to(self.margin if horizon is None else horizon,
+                                           distances.shape), self.margin)
+        native = native_distances() if self.native else None
+        if native is None:
+            self._complete(distances, hand, limit)
+        else:
+            native.complete(self.model._address, self.data._address, self.data.geom_xpos,
+                            self.data.geom_xmat, self._aabb, hand, self._part_geoms,
+                            self._body_of_geom,
+                            self._half_lengths, self._reach, self._radii,
+                            np.ascontiguousarray(limit), distances)
         return distances
 
-    def _lower_bounds(self, hand: IntArray) -> FloatArray:
-        """(H, P) [m]: lower bounds of the hand-geom × part distances.
+    def _lower_bounds(self, hand: IntArray, cutoff: FloatArray) -> FloatArray:
+        """(H, P) [m]: lower bounds of the hand-geom × part distances (:func:`pair_bounds`).
 
-        From bounding volumes: a capsule's axis segment and radius, otherwise bounding spheres.
+        Tightened by the oriented boxes where below ``cutoff`` (H,) [m].
         """
-        data = self.data
-        part_centres = np.asarray(data.geom_xpos)[self._part_geoms]  # (P, 3)
-        centres = np.asarray(data.geom_xpos)[hand]  # (H, 3)
-        axes = np.asarray(data.geom_xmat)[hand].reshape(-1, 3, 3)[:, :, 2]  # (H, 3)
-        half = self._half_lengths[hand]  # (H,) capsule half length, 0 otherwise
-        along = np.clip(np.einsum("hpk,hk->hp", part_centres[None] - centres[:, None], axes),
-                        -half[:, None], half[:, None])
-        nearest = centres[:, None] + along[:, :, None] * axes[:, None]
-        offset = part_centres[None] - nearest
-        bound: FloatArray = (np.sqrt(np.einsum("hpk,hpk->hp", offset, offset))
-                             - self._reach[hand][:, None]
-                             - self._radii[self._part_geoms][None, :])
-        return bound
+        bounds: FloatArray = pair_bounds(self.data.geom_xpos, self.data.geom_xmat, self._aabb,
+                                         hand, self._part_geoms, self._half_lengths,
+                                         self._reach, self._radii, cutoff)
+        return bounds
 
     def _touching_pairs(self, touch_distance: float
-                        ) -> dict[tuple[int, int], tuple[float, FloatArray]]:
-        """(hand geom, part) → (exact gap [m], (6,) nearest points hand, object) within touch."""
-        hand, parts = self._hand_geoms, self._part_geoms
-        rows, cols = np.nonzero(self._lower_bounds(hand) <= touch_distance)
-        pairs = {}
-        for g, p in zip(hand[rows].tolist(), parts[cols].tolist(), strict=True):
-            fromto = np.zeros(6)
-            gap = mujoco.mj_geomDistance(self.model, self.data, g, p, 2.0 * touch_distance + 1e-3,
-                                         fromto)
-            if gap <= touch_distance:
-                pairs[(g, p)] = (float(gap), fromto)
-        return pairs
+                        ) -> tuple[IntArray, FloatArray, FloatArray]:
+        """The hand geom × part pairs within ``touch_distance`` [m], in (hand, part) order.
 
-    def _complete(self, distances: FloatArray, reported: set[tuple[int, int]],
-                  hand: IntArray, limit: FloatArray) -> None:
-        """Exact distances of the near hand–part pairs MuJoCo did not report (module docstring)."""
+        Returns the pairs (K, 2) (hand geom, part geom), their exact gaps (K,) [m] and nearest
+        points (K, 6) (hand, then object; world frame).
+        """
+        hand, parts = self._hand_geoms, self._part_geoms
+        size = hand.size * parts.size
+        pairs, gaps, fromto = np.zeros((size, 2), np.intp), np.zeros(size), np.zeros((size, 6))
+        native = native_distances() if self.native else None
+        if native is not None:
+            count = native.touching(self.model._address, self.data._address, self.data.geom_xpos,
+                                    self.data.geom_xmat, self._aabb, hand, parts,
+                                    self._half_lengths, self._reach, self._radii,
+                                    float(touch_distance), pairs, gaps, fromto)
+            return pairs[:count], gaps[:count], fromto[:count]
+        rows, cols = np.nonzero(self._lower_bounds(hand, np.full(hand.size, touch_distance
+                                                                 + 1e-12)) <= touch_distance)
+        count = 0
+        for g, p in zip(hand[rows].tolist(), parts[cols].tolist(), strict=True):
+            gap = mujoco.mj_geomDistance(self.model, self.data, g, p, 2.0 * touch_distance + 1e-3,
+                                         fromto[count])
+            if gap <= touch_distance:
+                pairs[count], gaps[count] = (g, p), gap
+                count += 1
+        return pairs[:count], gaps[:count], fromto[:count]
+
+    def _complete(self, distances: FloatArray, hand: IntArray, limit: FloatArray) -> None:
+        """The Python loop of :meth:`body_distances` (fallback and reference of the native one)."""
         data = self.data
         parts = self._part_geoms
-        bound = self._lower_bounds(hand)
         bodies = self._body_of_geom
+        bound = self._lower_bounds(hand, np.ascontiguousarray(limit[bodies[hand]]))
         near = bound < limit[bodies[hand]][:, None]
         # beyond the limit the sphere bound itself is the lower bound of the body's distance
         floor = np.full(self.model.nbody, np.inf)
@@ -253,8 +266,8 @@ class Scene:
         for g, p, lower in zip(hand[rows[order]].tolist(), parts[cols[order]].tolist(),
                                bound[rows, cols][order].tolist(), strict=True):
             body = bodies[g]
-            if lower >= distances[body] or (g, p) in reported:
-                continue  # cannot lower this body's distance, or MuJoCo measured it
+            if lower >= distances[body]:
+                continue  # cannot lower this body's distance
             reach = float(limit[body])
             gap = mujoco.mj_geomDistance(self.model, data, g, p, reach, self._fromto)
             if gap < reach:
@@ -275,59 +288,26 @@ class Scene:
         :meth:`place` leaves it off because those points' distances overestimate the gap), or,
         for a touching pair MuJoCo gives no point for, the pair's nearest point on the object.
         """
-        touching = self._touching_pairs(touch_distance)
-        if not touching:
+        pairs, gaps, fromto = self._touching_pairs(touch_distance)
+        if not gaps.size:
             return []
-        model = self.model
+        model, data = self.model, self.data
         model.opt.disableflags = self._manifold_flags
         try:
-            mujoco.mj_collision(model, self.data)
+            mujoco.mj_collision(model, data)
         finally:
             model.opt.disableflags = self._distance_flags
-        bodies, points, normals, gaps, covered = self._manifold_points(touching)
-        for (g, p), (gap, fromto) in touching.items():
-            direction = fromto[3:] - fromto[:3]
-            length = float(np.linalg.norm(direction))
-            if (g, p) in covered or gap <= 0.0 or length < 1e-12:
-                continue  # a pair MuJoCo gave no point for: its nearest points (if separated)
-            bodies.append(int(self._body_of_geom[g]))
-            points.append(fromto[3:].copy())
-            normals.append(direction / length)
-            gaps.append(gap)
-        if not bodies:
+        count = data.ncon
+        contact = data.contact
+        bodies, points, normals, point_gaps = contact_points(
+            np.asarray(contact.geom[:count], dtype=np.intp).reshape(count, 2),
+            np.asarray(contact.dist[:count], dtype=float),
+            np.asarray(contact.frame[:count], dtype=float).reshape(count, 9),
+            np.asarray(contact.pos[:count], dtype=float).reshape(count, 3),
+            self.object_geoms, self._body_of_geom, pairs, gaps, fromto)
+        if not bodies.size:
             return []
-        return _merge(np.array(bodies), np.array(points), np.array(normals), np.array(gaps),
-                      merge_distance, self.body_names)
-
-    def _manifold_points(self, touching: dict[tuple[int, int], tuple[float, FloatArray]]
-                         ) -> tuple[list[int], list[FloatArray], list[FloatArray], list[float],
-                                    set[tuple[int, int]]]:
-        """MuJoCo's manifold points of the touching pairs (object surface, hand → object)."""
-        count = self.data.ncon
-        bodies: list[int] = []
-        points: list[FloatArray] = []
-        normals: list[FloatArray] = []
-        gaps: list[float] = []
-        covered: set[tuple[int, int]] = set()
-        if not count:
-            return bodies, points, normals, gaps, covered
-        contact = self.data.contact
-        geoms = np.asarray(contact.geom[:count])
-        dist = np.asarray(contact.dist[:count], dtype=float)
-        frame = np.asarray(contact.frame[:count, :3], dtype=float).copy()
-        object_first = self.object_geoms[geoms[:, 0]]
-        frame[object_first] *= -1.0
-        hand_geom = np.where(object_first, geoms[:, 1], geoms[:, 0])
-        part_geom = np.where(object_first, geoms[:, 0], geoms[:, 1])
-        position = np.asarray(contact.pos[:count], dtype=float) + 0.5 * dist[:, None] * frame
-        for i, key in enumerate(zip(hand_geom.tolist(), part_geom.tolist(), strict=True)):
-            if key in touching:
-                covered.add(key)
-                bodies.append(int(self._body_of_geom[key[0]]))
-                points.append(position[i])
-                normals.append(frame[i])
-                gaps.append(touching[key][0])
-        return bodies, points, normals, gaps, covered
+        return _merge(bodies, points, normals, point_gaps, merge_distance, self.body_names)
 
 
 def _add_object(spec: mujoco.MjSpec, parts: Sequence[CollisionPart], name: str) -> None:
@@ -363,22 +343,16 @@ def _merge(bodies: IntArray, points: FloatArray, normals: FloatArray, dist: Floa
     Only contacts whose normals are within 60° of the cluster's first are merged: a link touching
     both sides of a thin wall, or two faces at a crease, keeps one contact per side.
     """
-    clusters: list[list[int]] = []
-    for i in range(bodies.size):
-        for cluster in clusters:
-            first = cluster[0]
-            if (bodies[first] == bodies[i]
-                    and float(normals[first] @ normals[i]) >= _MERGE_COSINE
-                    and np.linalg.norm(points[first] - points[i]) <= merge_distance):
-                cluster.append(i)
-                break
-        else:
-            clusters.append([i])
-    merged = []
-    for cluster in clusters:
-        normal = normals[cluster].sum(axis=0)
-        merged.append(DetectedContact(body=names[bodies[cluster[0]]],
-                                      point=points[cluster].mean(axis=0),
-                                      normal=normal / np.linalg.norm(normal),
-                                      distance=float(dist[cluster].min())))
-    return merged
+    first, centre, normal, closest = merge_clusters(
+        np.ascontiguousarray(bodies, dtype=np.intp), np.ascontiguousarray(points, dtype=float),
+        np.ascontiguousarray(normals, dtype=float), np.ascontiguousarray(dist, dtype=float),
+        float(merge_distance), _MERGE_COSINE)
+    bad = ~(np.isfinite(centre).all(axis=1) & np.isfinite(normal).all(axis=1)
+            & (np.abs(np.einsum("ij,ij->i", normal, normal) - 1.0) <= NORMAL_UNIT_TOL))
+    if bad.any():
+        raise GeometryError(f"contact detection gave a non-finite point or normal on "
+                            f"{names[bodies[first[bad][0]]]!r} (degenerate geometry?)")
+    centre.setflags(write=False)  # rows are handed out as read-only, checked arrays
+    normal.setflags(write=False)
+    return [DetectedContact(body=names[bodies[f]], point=c, normal=n, distance=d)
+            for f, c, n, d in zip(first.tolist(), centre, normal, closest.tolist(), strict=True)]

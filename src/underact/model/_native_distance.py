@@ -1,0 +1,324 @@
+"""Compiled hand–object distance queries: numba loops that call MuJoCo's C library directly.
+
+:class:`underact.model.scene.Scene` measures every near hand-geom × object-part pair with
+``mj_geomDistance``. Through the Python bindings each call costs about 1 µs of argument handling
+around ≈ 0.3 µs of work, and the loop around it, in Python, most of a closing's time. Here the
+same loop runs in numba and calls ``mj_geomDistance`` of the very ``libmujoco`` the bindings
+loaded (through ctypes, with the ``MjModel`` / ``MjData`` addresses the bindings expose), so the
+numbers are MuJoCo's own, bit for bit; the scene's Python loop stays as the fallback and as the
+reference the tests compare against.
+
+:func:`native_distances` returns None when the library cannot be found or loaded (another
+platform's file name, a stripped wheel) or when ``UNDERACT_NATIVE_DISTANCES=0``; callers then use
+the Python loop. The loops that call ctypes cannot be cached on disk (they embed the function's
+address), so each process compiles them once, on first use (about a second).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from underact.typed import BoolArray, FloatArray, IntArray
+
+__all__ = ["NativeDistances", "contact_points", "merge_clusters", "native_distances",
+           "pair_bounds"]
+
+_LIBRARY_PATTERNS = ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll")
+
+
+@njit(cache=True, error_model="numpy")
+def pair_bounds(xpos: FloatArray, xmat: FloatArray, aabb: FloatArray, hand: IntArray,
+                parts: IntArray, half: FloatArray, reach: FloatArray, radii: FloatArray,
+                cutoff: FloatArray) -> FloatArray:
+    """(H, P) [m]: lower bounds of the hand-geom × part distances from bounding volumes.
+
+    First the swept-sphere bound: a hand geom is the segment ``centre ± half · axis`` (its z
+    axis; half = 0 for a sphere bound) swept by ``reach``, a part its bounding sphere (centre,
+    ``radii``). Where that is below ``cutoff`` (H,) [m] it is tightened by the oriented boxes
+    (MuJoCo's ``geom_aabb``, (ngeom, 6) centre and half sizes in the geom frame): the gap
+    between the boxes' projections on each of their six face normals bounds the distance too
+    (projection does not lengthen). ``xpos`` (ngeom, 3) and ``xmat`` (ngeom, 9) are MuJoCo's
+    world-frame geom poses.
+    """
+    bounds = np.zeros((hand.size, parts.size))
+    hand_centres = _box_centres(xpos, xmat, aabb, hand)
+    part_centres = _box_centres(xpos, xmat, aabb, parts)
+    for h in range(hand.size):
+        g = hand[h]
+        ax, ay, az = xmat[g, 2], xmat[g, 5], xmat[g, 8]
+        for p in range(parts.size):
+            q = parts[p]
+            dx = xpos[q, 0] - xpos[g, 0]
+            dy = xpos[q, 1] - xpos[g, 1]
+            dz = xpos[q, 2] - xpos[g, 2]
+            along = min(max(dx * ax + dy * ay + dz * az, -half[g]), half[g])
+            ox, oy, oz = dx - along * ax, dy - along * ay, dz - along * az
+            bound = np.sqrt(ox * ox + oy * oy + oz * oz) - reach[g] - radii[q]
+            if bound < cutoff[h]:
+                bound = max(bound, _box_gap(xmat, aabb, g, q, hand_centres[h], part_centres[p]))
+            bounds[h, p] = bound
+    return bounds
+
+
+@njit(cache=True, error_model="numpy")
+def _box_centres(xpos: FloatArray, xmat: FloatArray, aabb: FloatArray,
+                 geoms: IntArray) -> FloatArray:
+    """(n, 3) [m]: world positions of the geoms' box centres (``aabb`` centres: geom frame)."""
+    centres = np.zeros((geoms.size, 3))
+    for k in range(geoms.size):
+        g = geoms[k]
+        for i in range(3):
+            centres[k, i] = xpos[g, i] + (xmat[g, 3 * i] * aabb[g, 0]
+                                          + xmat[g, 3 * i + 1] * aabb[g, 1]
+                                          + xmat[g, 3 * i + 2] * aabb[g, 2])
+    return centres
+
+
+@njit(cache=True, error_model="numpy")
+def _box_gap(xmat: FloatArray, aabb: FloatArray, g: int, q: int, centre_g: FloatArray,
+             centre_q: FloatArray) -> float:
+    """Largest gap between the projections of two geoms' oriented boxes on their face normals.
+
+    At most the boxes' distance (so the geoms'); ≤ 0 when no face normal separates them. With
+    C = R_gᵀ R_q, box q's half-width along g's axis a is Σ_i h_q,i |C_ai|, and box g's along
+    q's axis i is Σ_a h_g,a |C_ai|.
+    """
+    rg, rq, hg, hq = xmat[g], xmat[q], aabb[g], aabb[q]
+    dx, dy, dz = centre_q[0] - centre_g[0], centre_q[1] - centre_g[1], centre_q[2] - centre_g[2]
+    gap = -np.inf
+    w0 = w1 = w2 = 0.0  # box g's half-widths along q's axes, accumulated over g's axes
+    for a in range(3):
+        c0 = abs(rg[a] * rq[0] + rg[3 + a] * rq[3] + rg[6 + a] * rq[6])
+        c1 = abs(rg[a] * rq[1] + rg[3 + a] * rq[4] + rg[6 + a] * rq[7])
+        c2 = abs(rg[a] * rq[2] + rg[3 + a] * rq[5] + rg[6 + a] * rq[8])
+        offset = abs(rg[a] * dx + rg[3 + a] * dy + rg[6 + a] * dz)  # along g's face normal a
+        gap = max(gap, offset - hg[3 + a] - (hq[3] * c0 + hq[4] * c1 + hq[5] * c2))
+        w0 += hg[3 + a] * c0
+        w1 += hg[3 + a] * c1
+        w2 += hg[3 + a] * c2
+    for i, width in enumerate((w0, w1, w2)):  # along q's face normal i
+        offset = abs(rq[i] * dx + rq[3 + i] * dy + rq[6 + i] * dz)
+        gap = max(gap, offset - hq[3 + i] - width)
+    return gap
+
+
+@njit(cache=True, error_model="numpy")
+def merge_clusters(bodies: IntArray, points: FloatArray, normals: FloatArray, gaps: FloatArray,
+                   merge_distance: float, cosine: float
+                   ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+    """Greedy merge of same-body contacts, in order.
+
+    A contact joins the first earlier cluster of the same body whose first member is within
+    ``merge_distance`` [m] with a normal within ``arccos(cosine)``; else it starts a cluster.
+    Returns, per cluster (numbered by first member): its first member's index (k,), the mean
+    point (k, 3), the normalised mean normal (k, 3) and the least gap (k,).
+    """
+    heads = np.zeros(bodies.size, dtype=np.intp)
+    points_sum = np.zeros((bodies.size, 3))
+    normals_sum = np.zeros((bodies.size, 3))
+    members = np.zeros(bodies.size)
+    least = np.full(bodies.size, np.inf)
+    count = 0
+    for i in range(bodies.size):
+        label = -1
+        for c in range(count):
+            h = heads[c]
+            if bodies[h] != bodies[i]:
+                continue
+            dot = normals[h, 0] * normals[i, 0] + normals[h, 1] * normals[i, 1] \
+                + normals[h, 2] * normals[i, 2]
+            dx, dy, dz = points[h, 0] - points[i, 0], points[h, 1] - points[i, 1], \
+                points[h, 2] - points[i, 2]
+            if dot >= cosine and np.sqrt(dx * dx + dy * dy + dz * dz) <= merge_distance:
+                label = c
+                break
+        if label < 0:
+            label = count
+            heads[count] = i
+            count += 1
+        points_sum[label] += points[i]
+        normals_sum[label] += normals[i]
+        members[label] += 1.0
+        least[label] = min(least[label], gaps[i])
+    for c in range(count):
+        points_sum[c] /= members[c]
+        normals_sum[c] /= np.sqrt(np.sum(normals_sum[c] ** 2))
+    return heads[:count], points_sum[:count], normals_sum[:count], least[:count]
+
+
+@njit(cache=True, error_model="numpy")
+def contact_points(geom: IntArray, dist: FloatArray, frame: FloatArray, pos: FloatArray,
+                   object_geoms: BoolArray, body_of_geom: IntArray, pairs: IntArray,
+                   gaps: FloatArray, fromto: FloatArray
+                   ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+    """The contact points of the touching pairs, before merging.
+
+    MuJoCo's contacts (``geom`` (n, 2), ``dist`` (n,), ``frame`` (n, 9), ``pos`` (n, 3)) of the
+    touching ``pairs`` (K, 2) (hand geom, part) give their points on the object surface,
+    ``pos + (dist/2) n``, with the normal n from the hand into the object (MuJoCo's points from
+    geom1 to geom2); a touching pair MuJoCo gave no point for contributes its nearest point on
+    the object (``fromto`` (K, 6), hand then object) when separated. Returns the hand bodies
+    (k,), points (k, 3) [m], normals (k, 3) and the pairs' exact gaps (k,) [m] (``gaps``).
+    """
+    size = geom.shape[0] + pairs.shape[0]
+    bodies = np.zeros(size, dtype=np.intp)
+    points = np.zeros((size, 3))
+    normals = np.zeros((size, 3))
+    point_gaps = np.zeros(size)
+    covered = np.zeros(pairs.shape[0], dtype=np.bool_)
+    count = 0
+    for i in range(geom.shape[0]):
+        flip = object_geoms[geom[i, 0]]
+        hand, part = (geom[i, 1], geom[i, 0]) if flip else (geom[i, 0], geom[i, 1])
+        for k in range(pairs.shape[0]):
+            if pairs[k, 0] == hand and pairs[k, 1] == part:
+                sign = -1.0 if flip else 1.0
+                for j in range(3):
+                    normals[count, j] = sign * frame[i, j]
+                    points[count, j] = pos[i, j] + 0.5 * dist[i] * normals[count, j]
+                bodies[count], point_gaps[count] = body_of_geom[hand], gaps[k]
+                covered[k] = True
+                count += 1
+                break
+    for k in range(pairs.shape[0]):
+        direction = fromto[k, 3:] - fromto[k, :3]
+        length = np.sqrt(np.sum(direction ** 2))
+        if covered[k] or gaps[k] <= 0.0 or length < 1e-12:
+            continue
+        bodies[count], point_gaps[count] = body_of_geom[pairs[k, 0]], gaps[k]
+        points[count] = fromto[k, 3:]
+        normals[count] = direction / length
+        count += 1
+    return bodies[:count], points[:count], normals[:count], point_gaps[:count]
+
+
+@dataclass(frozen=True, slots=True)
+class NativeDistances:
+    """The compiled queries (see :func:`native_distances`); arguments as the scene's tables.
+
+    Attributes
+    ----------
+    complete
+        ``complete(model_address, data_address, xpos, xmat, aabb, hand, parts, body_of_geom,
+        half, reach, radii, limit, distances)``: lowers ``distances`` (nbody,) in place to each
+        body's exact distance where it is below ``limit`` (nbody,) [m], else to a lower bound
+        ≥ it.
+    touching
+        ``touching(model_address, data_address, xpos, xmat, aabb, hand, parts, half, reach,
+        radii, touch, pairs, gaps, fromto) -> count``: the pairs within ``touch`` [m], their
+        gaps and nearest points (hand, object), written to the first ``count`` rows of the buffers
+        ``pairs`` (K, 2) int, ``gaps`` (K,), ``fromto`` (K, 6); K ≥ H·P.
+    kinematics
+        MuJoCo's ``mj_kinematics(model_address, data_address)`` (ctypes), callable from numba.
+    """
+
+    complete: Callable[..., None]
+    touching: Callable[..., int]
+    kinematics: Any
+
+
+@functools.cache
+def native_distances() -> NativeDistances | None:
+    """The compiled queries of this process, or None where they are unavailable (module doc)."""
+    if os.environ.get("UNDERACT_NATIVE_DISTANCES", "1").strip() == "0":
+        return None
+    functions = _load_functions()
+    if functions is None:
+        return None
+    geom_distance, kinematics = functions
+    return NativeDistances(complete=_complete_kernel(geom_distance),
+                           touching=_touching_kernel(geom_distance), kinematics=kinematics)
+
+
+def _load_functions() -> tuple[Any, Any] | None:
+    """``mj_geomDistance`` and ``mj_kinematics`` of the bindings' own libmujoco, or None."""
+    folder = Path(mujoco.__file__).parent
+    for pattern in _LIBRARY_PATTERNS:
+        for path in sorted(folder.glob(pattern)):
+            try:
+                library = ctypes.CDLL(str(path))
+                geom_distance, kinematics = library.mj_geomDistance, library.mj_kinematics
+            except (OSError, AttributeError):
+                continue
+            geom_distance.restype = ctypes.c_double
+            geom_distance.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
+                                      ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
+            kinematics.restype = None
+            kinematics.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            return geom_distance, kinematics
+    return None
+
+
+def _complete_kernel(geom_distance: Any) -> Callable[..., None]:
+    @njit(error_model="numpy")
+    def complete(model: int, data: int, xpos: FloatArray, xmat: FloatArray, aabb: FloatArray,
+                 hand: IntArray, parts: IntArray, body_of_geom: IntArray, half: FloatArray,
+                 reach: FloatArray, radii: FloatArray, limit: FloatArray,
+                 distances: FloatArray) -> None:
+        cutoff = np.zeros(hand.size)
+        for h in range(hand.size):
+            cutoff[h] = limit[body_of_geom[hand[h]]]
+        bounds = pair_bounds(xpos, xmat, aabb, hand, parts, half, reach, radii, cutoff)
+        floor = np.full(distances.size, np.inf)
+        count = 0
+        rows = np.zeros(bounds.size, dtype=np.intp)
+        cols = np.zeros(bounds.size, dtype=np.intp)
+        near = np.zeros(bounds.size)
+        for h in range(hand.size):
+            body = body_of_geom[hand[h]]
+            for p in range(parts.size):
+                if bounds[h, p] < limit[body]:
+                    rows[count], cols[count], near[count] = h, p, bounds[h, p]
+                    count += 1
+                else:  # beyond the limit the sphere bound itself bounds the body's distance
+                    floor[body] = min(floor[body], bounds[h, p])
+        fromto = np.zeros(6)
+        for k in np.argsort(near[:count], kind="mergesort"):  # nearest bounds first
+            g = hand[rows[k]]
+            body = body_of_geom[g]
+            if near[k] >= distances[body]:
+                continue  # cannot lower this body's distance
+            gap = geom_distance(model, data, g, parts[cols[k]], limit[body], fromto.ctypes.data)
+            if gap < limit[body]:
+                distances[body] = min(distances[body], gap)
+            else:
+                floor[body] = min(floor[body], limit[body])
+        for h in range(hand.size):
+            body = body_of_geom[hand[h]]
+            distances[body] = min(distances[body], floor[body])
+
+    return complete
+
+
+def _touching_kernel(geom_distance: Any) -> Callable[..., int]:
+    @njit(error_model="numpy")
+    def touching(model: int, data: int, xpos: FloatArray, xmat: FloatArray, aabb: FloatArray,
+                 hand: IntArray, parts: IntArray, half: FloatArray, reach: FloatArray,
+                 radii: FloatArray, touch: float, pairs: IntArray, gaps: FloatArray,
+                 fromto: FloatArray) -> int:
+        bounds = pair_bounds(xpos, xmat, aabb, hand, parts, half, reach, radii,
+                             np.full(hand.size, touch + 1e-12))
+        count = 0
+        for h in range(hand.size):
+            for p in range(parts.size):
+                if bounds[h, p] > touch:
+                    continue
+                row = fromto[count]
+                gap = geom_distance(model, data, hand[h], parts[p], 2.0 * touch + 1e-3,
+                                    row.ctypes.data)
+                if gap <= touch:
+                    pairs[count, 0], pairs[count, 1], gaps[count] = hand[h], parts[p], gap
+                    count += 1
+        return count
+
+    return touching
