@@ -15,6 +15,7 @@ load the objects and compute every approach's first touch, which all designs sha
 sweep then runs the other designs on the same, warm workers. Both times are printed.
 
     .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches × 5 objects
+    .venv/bin/python bench/sweep.py --repeat 3       # median of 3 fresh runs per configuration
     .venv/bin/python bench/sweep.py --quick          # 4 designs × 50 approaches
     .venv/bin/python bench/sweep.py --designs 20 --approaches 100 --workers serial 1 2
     .venv/bin/python bench/sweep.py --memory 1000000  # driver peak RSS for 10^6 (stub) rows
@@ -128,6 +129,9 @@ def main() -> None:
     parser.add_argument("--workers", nargs="+", default=["serial", "1", "2"],
                         help="configurations: 'serial' (in the driver) or a number of worker "
                              "processes (default: serial 1 2)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="fresh-process runs per configuration; the median is reported "
+                             "(the machine is shared: use 3 or more for numbers you quote)")
     parser.add_argument("--one", help=argparse.SUPPRESS)  # run one configuration, print JSON
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path)
@@ -149,13 +153,18 @@ def main() -> None:
     print(f"SDM study subset: {args.designs} designs × {args.approaches} approaches × 5 objects")
     results = {}
     for workers in args.workers:
-        row = _fresh_process(workers, args.designs, args.approaches)
+        runs = sorted((_fresh_process(workers, args.designs, args.approaches)
+                       for _ in range(max(1, args.repeat))), key=lambda r: r["rate"])
+        row = runs[len(runs) // 2]
+        row["rates"] = [r["rate"] for r in runs]
         results[workers] = row
         label = "serial (in the driver)" if workers == "serial" else f"{workers} worker process(es)"
         print(f"{label}: {row['evaluations']} evaluations in "
               f"{row['seconds']:.1f} s = {row['rate']:.0f} /s "
               f"(×{row['rate'] / PAPER_RATE:.0f} the paper's {PAPER_RATE:.0f} /s); warm-up "
-              f"{row['warmup_seconds']:.1f} s, {row['total_rate']:.0f} /s including it")
+              f"{row['warmup_seconds']:.1f} s, {row['total_rate']:.0f} /s including it"
+              + (f"; median of {len(row['rates'])}: "
+                 f"{', '.join(f'{r:.0f}' for r in row['rates'])} /s" if args.repeat > 1 else ""))
     if "1" in results:
         for workers, row in results.items():
             if workers not in ("serial", "1"):

@@ -17,7 +17,7 @@ from underact import (
     load_demo,
 )
 from underact.analysis import build_equilibrium_problem, build_equilibrium_problems
-from underact.exceptions import ProblemDefinitionError
+from underact.exceptions import ModelError, ProblemDefinitionError
 
 
 def test_batched_problems_equal_single_problems():
@@ -310,3 +310,8 @@ def test_per_grasp_actuations_must_be_given_tensions_one_per_grasp():
     with pytest.raises(ProblemDefinitionError, match="GivenTension.*TotalTension"):
         analyze_grasps(hand, grasps, actuation=[GivenTension({name: 1.0})] * 3
                        + [TotalTension(2.0)])
+    with pytest.raises(ProblemDefinitionError, match=">= 0 N"):
+        analyze_grasps(hand, grasps, actuation=[GivenTension({name: 1.0})] * 3
+                       + [GivenTension({name: -1.0})])
+    with pytest.raises(ModelError, match="unknown actuators.*'nope'"):
+        analyze_grasps(hand, grasps, actuation=[GivenTension({"nope": 1.0})] * 4)

@@ -213,3 +213,53 @@ def test_limp_joint_and_bad_force_are_refused() -> None:
         _close(good, [FAR], force=-1.0)
     with pytest.raises(ProblemDefinitionError, match="joint_step"):
         TendonClosingSettings(joint_step=0.0)
+
+
+def test_compiled_closing_equals_the_python_stepping() -> None:
+    """The numba loop runs Closer.step's algorithm through MuJoCo's C functions: the same
+    events (to the bit), postures, touched links, query counts and final contacts."""
+    from underact.analysis._closing_native import native_path
+    from underact.analysis.closing_steps import Closer
+    from underact.design import sweep as sweep_module
+    from underact.design.sweep_builtin import builtin_sweep
+    from underact.model._native_distance import native_distances
+
+    if native_distances() is None:
+        pytest.skip("libmujoco cannot be loaded through ctypes on this platform")
+    spec = builtin_sweep("sdm", grid="torque_ratio=0.2;1.0,stiffness_ratio=0.1;1.0",
+                         approaches_per_object=6)
+    cache = sweep_module._cache(spec)
+    compared = events = 0
+    for obj in (2, 4):  # toy plane and telephone receiver: several events per closing
+        scene, reach = sweep_module._scene(cache, spec, obj)
+        for design in spec.designs:
+            mechanism = sweep_module._mechanism(cache, spec, tuple(float(v) for v in design))
+            for index, approach in enumerate(cache.pool.approaches[obj]):
+                touch = sweep_module._first_touch(cache, scene, reach, mechanism,
+                                                  cache.objects[obj], (obj, index), approach,
+                                                  spec.closing.touch_distance)
+                if touch is None:
+                    continue
+                traces = []
+                for native in (True, False):
+                    scene.native = native
+                    traces.append(trace_closing(scene, touch, mechanism,
+                                                force=spec.closing_force(),
+                                                settings=spec.closing))
+                scene.native = True
+                compiled, python = traces
+                assert compiled.steps == python.steps
+                assert len(compiled.events) == len(python.events)
+                for a, b in zip((*compiled.events, compiled.final),
+                                (*python.events, python.final), strict=True):
+                    assert a.ramp == b.ramp and a.touched == b.touched
+                    np.testing.assert_array_equal(a.joint_values, b.joint_values)
+                    assert [c.body for c in a.contacts] == [c.body for c in b.contacts]
+                    for c, d in zip(a.contacts, b.contacts, strict=True):
+                        np.testing.assert_array_equal(c.point, d.point)
+                        np.testing.assert_array_equal(c.normal, d.normal)
+                compared += 1
+                events += len(python.events)
+    assert compared >= 10 and events >= 10
+    scene.native = False
+    assert native_path(Closer(scene, touch, mechanism, np.ones(1), spec.closing)) is None

@@ -127,13 +127,17 @@ def build_grasp_actuation_blocks(actuations: Sequence[ActuationMode], names: tup
     if others:
         raise ProblemDefinitionError("per-grasp actuations must all be GivenTension; got "
                                      f"{others}")
-    blocks = [build_actuation_blocks(a, names, ratio) for a in actuations]
-    none = np.zeros(0, dtype=np.intp)
-    return ActuationBlocks("given", 0, np.array([b.offset for b in blocks]).reshape(
-                               len(blocks), len(names)),
-                           np.zeros((0, 0)), np.zeros(0), none,
-                           np.array([b.tension_scale for b in blocks], dtype=float),
-                           np.array([b.tension_floor for b in blocks], dtype=float))
+    known = set(names)
+    forces = [a.forces for a in actuations if isinstance(a, GivenTension)]
+    offsets = np.array([[f.get(n, 0.0) for n in names] for f in forces],
+                       dtype=float).reshape(len(forces), len(names))
+    bad = [i for i, f in enumerate(forces) if not f.keys() <= known]
+    bad += np.flatnonzero(~(np.isfinite(offsets) & (offsets >= 0)).all(axis=1)).tolist()
+    if bad:  # the single-mode checks give the message
+        build_actuation_blocks(actuations[min(bad)], names, ratio)
+    tension = offsets @ (ratio.sum(axis=0) if len(names) else np.zeros(0))
+    return ActuationBlocks("given", 0, offsets, np.zeros((0, 0)), np.zeros(0),
+                           np.zeros(0, dtype=np.intp), tension, tension.copy())
 
 
 def build_actuation_blocks(actuation: ActuationMode, names: tuple[str, ...],

@@ -10,8 +10,8 @@ reference the tests compare against.
 
 :func:`native_distances` returns None when the library cannot be found or loaded (another
 platform's file name, a stripped wheel) or when ``UNDERACT_NATIVE_DISTANCES=0``; callers then use
-the Python loop. The loops that call ctypes cannot be cached on disk (they embed the function's
-address), so each process compiles them once, on first use (about a second).
+the Python loop. The C functions are passed to the kernels as arguments (not captured), so the
+kernels are cached on disk and a new process does not compile them again.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import os
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,8 +29,8 @@ from numba import njit
 
 from underact.typed import BoolArray, FloatArray, IntArray
 
-__all__ = ["NativeDistances", "contact_points", "merge_clusters", "native_distances",
-           "pair_bounds"]
+__all__ = ["NativeDistances", "complete", "contact_points", "merge_clusters",
+           "native_distances", "pair_bounds", "touching"]
 
 _LIBRARY_PATTERNS = ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll")
 
@@ -204,44 +203,29 @@ def contact_points(geom: IntArray, dist: FloatArray, frame: FloatArray, pos: Flo
 
 @dataclass(frozen=True, slots=True)
 class NativeDistances:
-    """The compiled queries (see :func:`native_distances`); arguments as the scene's tables.
+    """MuJoCo's C functions, loaded through ctypes (see :func:`native_distances`).
+
+    Pass them to the kernels of this module (:func:`complete`, :func:`touching`) as their
+    first arguments: numba calls a ctypes function given as an argument through its pointer, so
+    the kernels hold no process-specific address and are cached on disk like any other.
 
     Attributes
     ----------
-    complete
-        ``complete(model_address, data_address, xpos, xmat, aabb, hand, parts, body_of_geom,
-        half, reach, radii, limit, distances)``: lowers ``distances`` (nbody,) in place to each
-        body's exact distance where it is below ``limit`` (nbody,) [m], else to a lower bound
-        ≥ it.
-    touching
-        ``touching(model_address, data_address, xpos, xmat, aabb, hand, parts, half, reach,
-        radii, touch, pairs, gaps, fromto) -> count``: the pairs within ``touch`` [m], their
-        gaps and nearest points (hand, object), written to the first ``count`` rows of the buffers
-        ``pairs`` (K, 2) int, ``gaps`` (K,), ``fromto`` (K, 6); K ≥ H·P.
+    geom_distance
+        ``mj_geomDistance(model_address, data_address, geom1, geom2, distmax, fromto_address)``.
     kinematics
-        MuJoCo's ``mj_kinematics(model_address, data_address)`` (ctypes), callable from numba.
+        ``mj_kinematics(model_address, data_address)``.
     """
 
-    complete: Callable[..., None]
-    touching: Callable[..., int]
+    geom_distance: Any
     kinematics: Any
 
 
 @functools.cache
 def native_distances() -> NativeDistances | None:
-    """The compiled queries of this process, or None where they are unavailable (module doc)."""
+    """The C functions of this process, or None where they are unavailable (module doc)."""
     if os.environ.get("UNDERACT_NATIVE_DISTANCES", "1").strip() == "0":
         return None
-    functions = _load_functions()
-    if functions is None:
-        return None
-    geom_distance, kinematics = functions
-    return NativeDistances(complete=_complete_kernel(geom_distance),
-                           touching=_touching_kernel(geom_distance), kinematics=kinematics)
-
-
-def _load_functions() -> tuple[Any, Any] | None:
-    """``mj_geomDistance`` and ``mj_kinematics`` of the bindings' own libmujoco, or None."""
     folder = Path(mujoco.__file__).parent
     for pattern in _LIBRARY_PATTERNS:
         for path in sorted(folder.glob(pattern)):
@@ -255,70 +239,75 @@ def _load_functions() -> tuple[Any, Any] | None:
                                       ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
             kinematics.restype = None
             kinematics.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-            return geom_distance, kinematics
+            return NativeDistances(geom_distance, kinematics)
     return None
 
 
-def _complete_kernel(geom_distance: Any) -> Callable[..., None]:
-    @njit(error_model="numpy")
-    def complete(model: int, data: int, xpos: FloatArray, xmat: FloatArray, aabb: FloatArray,
-                 hand: IntArray, parts: IntArray, body_of_geom: IntArray, half: FloatArray,
-                 reach: FloatArray, radii: FloatArray, limit: FloatArray,
-                 distances: FloatArray) -> None:
-        cutoff = np.zeros(hand.size)
-        for h in range(hand.size):
-            cutoff[h] = limit[body_of_geom[hand[h]]]
-        bounds = pair_bounds(xpos, xmat, aabb, hand, parts, half, reach, radii, cutoff)
-        floor = np.full(distances.size, np.inf)
-        count = 0
-        rows = np.zeros(bounds.size, dtype=np.intp)
-        cols = np.zeros(bounds.size, dtype=np.intp)
-        near = np.zeros(bounds.size)
-        for h in range(hand.size):
-            body = body_of_geom[hand[h]]
-            for p in range(parts.size):
-                if bounds[h, p] < limit[body]:
-                    rows[count], cols[count], near[count] = h, p, bounds[h, p]
-                    count += 1
-                else:  # beyond the limit the sphere bound itself bounds the body's distance
-                    floor[body] = min(floor[body], bounds[h, p])
-        fromto = np.zeros(6)
-        for k in np.argsort(near[:count], kind="mergesort"):  # nearest bounds first
-            g = hand[rows[k]]
-            body = body_of_geom[g]
-            if near[k] >= distances[body]:
-                continue  # cannot lower this body's distance
-            gap = geom_distance(model, data, g, parts[cols[k]], limit[body], fromto.ctypes.data)
-            if gap < limit[body]:
-                distances[body] = min(distances[body], gap)
-            else:
-                floor[body] = min(floor[body], limit[body])
-        for h in range(hand.size):
-            body = body_of_geom[hand[h]]
-            distances[body] = min(distances[body], floor[body])
+@njit(cache=True, error_model="numpy")
+def complete(geom_distance: Any, model: int, data: int, xpos: FloatArray, xmat: FloatArray,
+             aabb: FloatArray, hand: IntArray, parts: IntArray, body_of_geom: IntArray,
+             half: FloatArray, reach: FloatArray, radii: FloatArray, limit: FloatArray,
+             distances: FloatArray) -> None:
+    """Lower ``distances`` (nbody,) in place to each body's distance to the object.
 
-    return complete
+    Exact (``geom_distance`` of every hand geom in ``hand`` × part whose bound is below the
+    body's ``limit`` (nbody,) [m], nearest bounds first, skipping pairs that cannot lower the
+    body's distance), and beyond the limit a lower bound ≥ it. Arguments as the scene's tables.
+    """
+    cutoff = np.zeros(hand.size)
+    for h in range(hand.size):
+        cutoff[h] = limit[body_of_geom[hand[h]]]
+    bounds = pair_bounds(xpos, xmat, aabb, hand, parts, half, reach, radii, cutoff)
+    floor = np.full(distances.size, np.inf)
+    count = 0
+    rows = np.zeros(bounds.size, dtype=np.intp)
+    cols = np.zeros(bounds.size, dtype=np.intp)
+    near = np.zeros(bounds.size)
+    for h in range(hand.size):
+        body = body_of_geom[hand[h]]
+        for p in range(parts.size):
+            if bounds[h, p] < limit[body]:
+                rows[count], cols[count], near[count] = h, p, bounds[h, p]
+                count += 1
+            else:  # beyond the limit the bound itself bounds the body's distance
+                floor[body] = min(floor[body], bounds[h, p])
+    fromto = np.zeros(6)
+    for k in np.argsort(near[:count], kind="mergesort"):  # nearest bounds first
+        g = hand[rows[k]]
+        body = body_of_geom[g]
+        if near[k] >= distances[body]:
+            continue  # cannot lower this body's distance
+        gap = geom_distance(model, data, g, parts[cols[k]], limit[body], fromto.ctypes.data)
+        if gap < limit[body]:
+            distances[body] = min(distances[body], gap)
+        else:
+            floor[body] = min(floor[body], limit[body])
+    for h in range(hand.size):
+        body = body_of_geom[hand[h]]
+        distances[body] = min(distances[body], floor[body])
 
 
-def _touching_kernel(geom_distance: Any) -> Callable[..., int]:
-    @njit(error_model="numpy")
-    def touching(model: int, data: int, xpos: FloatArray, xmat: FloatArray, aabb: FloatArray,
-                 hand: IntArray, parts: IntArray, half: FloatArray, reach: FloatArray,
-                 radii: FloatArray, touch: float, pairs: IntArray, gaps: FloatArray,
-                 fromto: FloatArray) -> int:
-        bounds = pair_bounds(xpos, xmat, aabb, hand, parts, half, reach, radii,
-                             np.full(hand.size, touch + 1e-12))
-        count = 0
-        for h in range(hand.size):
-            for p in range(parts.size):
-                if bounds[h, p] > touch:
-                    continue
-                row = fromto[count]
-                gap = geom_distance(model, data, hand[h], parts[p], 2.0 * touch + 1e-3,
-                                    row.ctypes.data)
-                if gap <= touch:
-                    pairs[count, 0], pairs[count, 1], gaps[count] = hand[h], parts[p], gap
-                    count += 1
-        return count
+@njit(cache=True, error_model="numpy")
+def touching(geom_distance: Any, model: int, data: int, xpos: FloatArray, xmat: FloatArray,
+             aabb: FloatArray, hand: IntArray, parts: IntArray, half: FloatArray,
+             reach: FloatArray, radii: FloatArray, touch: float, pairs: IntArray,
+             gaps: FloatArray, fromto: FloatArray) -> int:
+    """The hand-geom × part pairs within ``touch`` [m]: returns their count K.
 
-    return touching
+    Their (hand geom, part) ``pairs``, exact ``gaps`` [m] and nearest points ``fromto`` (hand,
+    then object) are written to the first K rows of the buffers (≥ H·P rows).
+    """
+    bounds = pair_bounds(xpos, xmat, aabb, hand, parts, half, reach, radii,
+                         np.full(hand.size, touch + 1e-12))
+    count = 0
+    for h in range(hand.size):
+        for p in range(parts.size):
+            if bounds[h, p] > touch:
+                continue
+            row = fromto[count]
+            gap = geom_distance(model, data, hand[h], parts[p], 2.0 * touch + 1e-3,
+                                row.ctypes.data)
+            if gap <= touch:
+                pairs[count, 0], pairs[count, 1], gaps[count] = hand[h], parts[p], gap
+                count += 1
+    return count

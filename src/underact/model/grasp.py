@@ -110,9 +110,11 @@ class Contact:
         unit length within ``NORMAL_UNIT_TOL``; ``mu`` is still checked (it comes from the
         caller). Anything else: use the constructor.
         """
+        mu = float(mu)
+        if not (math.isfinite(mu) and mu >= 0.0):
+            _check_coefficient(mu, f"contact on {body!r}: mu")  # raises, with the message
         contact = object.__new__(cls)
-        for name, value in (("body", body), ("point", point), ("normal", normal),
-                            ("mu", _check_coefficient(mu, f"contact on {body!r}: mu")),
+        for name, value in (("body", body), ("point", point), ("normal", normal), ("mu", mu),
                             ("type", ContactType.POINT), ("torsional_mu", 0.0)):
             object.__setattr__(contact, name, value)
         return contact

@@ -42,10 +42,12 @@ import numpy as np
 
 from underact.exceptions import GeometryError, ModelError
 from underact.model._native_distance import (
+    complete,
     contact_points,
     merge_clusters,
     native_distances,
     pair_bounds,
+    touching,
 )
 from underact.model.grasp import NORMAL_UNIT_TOL, Contact
 from underact.model.hand import Hand
@@ -206,11 +208,10 @@ class Scene:
         if native is None:
             self._complete(distances, hand, limit)
         else:
-            native.complete(self.model._address, self.data._address, self.data.geom_xpos,
-                            self.data.geom_xmat, self._aabb, hand, self._part_geoms,
-                            self._body_of_geom,
-                            self._half_lengths, self._reach, self._radii,
-                            np.ascontiguousarray(limit), distances)
+            complete(native.geom_distance, self.model._address, self.data._address,
+                     self.data.geom_xpos, self.data.geom_xmat, self._aabb, hand,
+                     self._part_geoms, self._body_of_geom, self._half_lengths, self._reach,
+                     self._radii, np.ascontiguousarray(limit), distances)
         return distances
 
     def _lower_bounds(self, hand: IntArray, cutoff: FloatArray) -> FloatArray:
@@ -235,10 +236,10 @@ class Scene:
         pairs, gaps, fromto = np.zeros((size, 2), np.intp), np.zeros(size), np.zeros((size, 6))
         native = native_distances() if self.native else None
         if native is not None:
-            count = native.touching(self.model._address, self.data._address, self.data.geom_xpos,
-                                    self.data.geom_xmat, self._aabb, hand, parts,
-                                    self._half_lengths, self._reach, self._radii,
-                                    float(touch_distance), pairs, gaps, fromto)
+            count = touching(native.geom_distance, self.model._address, self.data._address,
+                             self.data.geom_xpos, self.data.geom_xmat, self._aabb, hand, parts,
+                             self._half_lengths, self._reach, self._radii,
+                             float(touch_distance), pairs, gaps, fromto)
             return pairs[:count], gaps[:count], fromto[:count]
         rows, cols = np.nonzero(self._lower_bounds(hand, np.full(hand.size, touch_distance
                                                                  + 1e-12)) <= touch_distance)
@@ -343,10 +344,8 @@ def _merge(bodies: IntArray, points: FloatArray, normals: FloatArray, dist: Floa
     Only contacts whose normals are within 60° of the cluster's first are merged: a link touching
     both sides of a thin wall, or two faces at a crease, keeps one contact per side.
     """
-    first, centre, normal, closest = merge_clusters(
-        np.ascontiguousarray(bodies, dtype=np.intp), np.ascontiguousarray(points, dtype=float),
-        np.ascontiguousarray(normals, dtype=float), np.ascontiguousarray(dist, dtype=float),
-        float(merge_distance), _MERGE_COSINE)
+    first, centre, normal, closest = merge_clusters(bodies, points, normals, dist,
+                                                    float(merge_distance), _MERGE_COSINE)
     bad = ~(np.isfinite(centre).all(axis=1) & np.isfinite(normal).all(axis=1)
             & (np.abs(np.einsum("ij,ij->i", normal, normal) - 1.0) <= NORMAL_UNIT_TOL))
     if bad.any():
