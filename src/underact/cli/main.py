@@ -46,6 +46,10 @@ def _register_subcommands() -> None:
     from underact.cli.report_cmd import report
 
     app.command("report", epilog=REPORT_EPILOG)(report)
+    from underact.cli.view_cmd import EPILOG as VIEW_EPILOG
+    from underact.cli.view_cmd import view
+
+    app.command("view", epilog=VIEW_EPILOG)(view)
 
 
 _register_subcommands()
