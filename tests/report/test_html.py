@@ -27,6 +27,7 @@ from typing import Any
 
 import pytest
 import typer
+from PIL import Image
 from typer.testing import CliRunner, Result
 
 import underact.report.html as report_html
@@ -345,9 +346,59 @@ def test_the_gallery_hook_pictures_are_copied_into_the_report(
     assert "<!--" not in result.index.read_text()
 
 
-def test_the_hook_returns_no_pictures_yet(runs: dict[str, Path]) -> None:
-    grasp = report_html.GalleryGrasp(key="k", object="glass", approach="px", group="best")
-    assert report_html.grasp_image_paths(runs["sweep"], [grasp], scratch=runs["sweep"]) == {}
+def test_a_replayed_sweep_row_is_the_stored_row(runs: dict[str, Path]) -> None:
+    """Gallery pictures re-run rows from the recorded inputs: they must be the rows computed."""
+    from underact.design.sweep_replay import replay, spec_from_run
+
+    spec = spec_from_run(runs["sweep"])
+    rows = _csv(runs["sweep"] / "results.csv")
+    checked = 0
+    for row in rows[::3]:
+        again = replay(spec, int(row["design"]), int(row["grasp"]))
+        if row["verdict"] == "missed":
+            assert again.closing is None
+            continue
+        assert again.closing is not None
+        final = again.closing.final
+        assert (final.verdict.value if final is not None else "open") == row["verdict"]
+        assert int(again.closing.stable_throughout) == int(row["stable_throughout"])
+        assert len(again.closing.event_results) == int(row["events"])
+        assert float(row["max_unbalanced"]) == pytest.approx(again.closing.max_unbalanced,
+                                                             rel=1e-12, abs=1e-15)
+        checked += 1
+    assert checked >= 5
+    with pytest.raises(InputError, match="not in this sweep"):
+        replay(spec, len(spec.designs), 0)
+
+
+def test_gallery_pictures_of_a_sweep_and_of_a_pool(runs: dict[str, Path],
+                                                   tmp_path: Path) -> None:
+    from underact.report.gallery import PICTURE_SIZE
+
+    for kind in ("sweep", "optimize-gripper"):
+        result = build_report(runs[kind], tmp_path / kind)
+        page = _parse(result.index)
+        pictures = [name for name in result.images if name.startswith("images/grasps/")]
+        rows = sum(len(page.tables[t]) for t in ("best-grasps", "worst-grasps"))
+        assert 0 < len(pictures) <= rows
+        for name in pictures:
+            assert name in page.links
+            with Image.open(result.out / name) as image:
+                assert image.size == PICTURE_SIZE
+
+
+def test_pictures_that_cannot_be_drawn_are_explained(runs: dict[str, Path], tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    import underact.design.sweep_replay as replay_module
+
+    def missing(run: Path) -> Any:
+        raise InputError("hand 'gone.xml' of the sweep not found")
+
+    monkeypatch.setattr(replay_module, "spec_from_run", missing)
+    result = build_report(runs["sweep"], tmp_path / "out")
+    text = result.index.read_text()
+    assert "Pictures not drawn: hand &#x27;gone.xml&#x27; of the sweep not found" in text
+    assert not any(name.startswith("images/grasps/") for name in result.images)
 
 
 @pytest.mark.slow
@@ -418,6 +469,8 @@ def test_the_chromium_probe_sees_missing_images_and_blocked_loads(runs: dict[str
     probe, console = _load_in_chromium(
         result.out, tmp_path, extra='<img src="https://example.invalid/x.png" alt="remote">')
     widths = {src: width for src, _, width in probe["images"]}
-    assert widths == {"images/fig3.png": 0, "https://example.invalid/x.png": 0}
+    broken = {src for src, width in widths.items() if width == 0}
+    assert broken == {"images/fig3.png", "https://example.invalid/x.png"}
+    assert len(widths) > 2  # the gallery's pictures loaded
     assert any("fig3.png" in e for e in probe["errors"])
     assert any("example.invalid" in line for line in console)  # the CSP blocks it, and says so

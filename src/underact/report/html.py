@@ -140,16 +140,27 @@ class _Section:
 
 def grasp_image_paths(run: Path, grasps: Sequence[GalleryGrasp], *,
                       scratch: Path) -> dict[str, Path]:
-    """Hook: pictures of the gallery's grasps, by :attr:`GalleryGrasp.key`.
+    """Pictures of the gallery's grasps, by :attr:`GalleryGrasp.key`, drawn into ``scratch``.
 
-    Called once per report with every gallery grasp. Rendering grasps is not wired in yet, so
-    this returns an empty mapping (the gallery's ``picture`` column then shows "—"). An
-    implementation returns image files (PNG, JPEG or SVG), existing ones or new ones it writes
-    into ``scratch`` (an empty temporary folder, deleted after the report is written);
-    :func:`build_report` copies each into ``images/grasps/`` of the report.
+    Sweep runs: each row is re-run from the run's recorded inputs
+    (:mod:`underact.design.sweep_replay`) and its final grasp drawn with its contact forces and
+    verdict colour; rows that touched nothing get no picture. Optimise runs with a
+    ``pool.json``: the pool grasp, geometry only (hand, object, contacts, cones). ``scratch`` is
+    an empty temporary folder, deleted after the report is written; :func:`build_report` copies
+    each picture into ``images/grasps/`` of the report.
+
+    Raises
+    ------
+    InputError
+        The run's hand or objects cannot be found (the report then says so instead).
     """
-    del run, grasps, scratch
-    return {}
+    from underact.report.gallery import pool_pictures, sweep_pictures
+
+    if not grasps:
+        return {}
+    if detect_run_kind(run) == "sweep":
+        return sweep_pictures(run, grasps, scratch)
+    return pool_pictures(run, grasps, scratch)
 
 
 def detect_run_kind(run: Path) -> RunKind:
@@ -216,10 +227,17 @@ def _picture_slot(index: int) -> _Markup:
 
 def _with_pictures(run: Path, sections: Sequence[_Section], scratch: Path) -> list[_Section]:
     """Fill the gallery's picture slots from :func:`grasp_image_paths` (or with "—")."""
-    pictures = grasp_image_paths(run, [g for s in sections for g in s.grasps], scratch=scratch)
+    note = ""
+    try:
+        pictures = grasp_image_paths(run, [g for s in sections for g in s.grasps],
+                                     scratch=scratch)
+    except InputError as err:
+        pictures, note = {}, _para(f"Pictures not drawn: {err}")
     done, count = [], 0
     for section in sections:
         body, images = section.body, list(section.images)
+        if section.grasps and note:
+            body += note
         for index, grasp in enumerate(section.grasps):
             cell = "—"
             if grasp.key in pictures:

@@ -1,0 +1,178 @@
+"""Re-run single evaluations of a finished sweep from its run folder (report pictures, debugging).
+
+A sweep's ``summary.json`` records every input (:meth:`SweepSpec.inputs`): the hand's source and
+fingerprint, the design space, the objects with their sha256, approaches, closing settings and
+force. :func:`spec_from_run` rebuilds the spec from it, looking for the hand and mesh files where
+they were named (relative names: from the current folder, the run folder, then its parent) and
+accepting them only when their fingerprints match; the rebuilt spec's inputs must then equal the
+recorded ones (file locations aside). :func:`replay` re-runs one (design, grasp) row of it and
+returns the closing with the final grasp, so what is shown is what was computed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from underact.analysis.closing import TendonClosing, TendonClosingSettings, closing_grasps
+from underact.analysis.closing import analyse_prepared as analyse
+from underact.analysis.closing import trace_closing as run_closing
+from underact.design.design_file import DesignParameter, DesignSpace
+from underact.design.sweep import (
+    GridAxis,
+    ObjectSpec,
+    SweepSpec,
+    _cache,
+    _first_touch,
+    _mechanism,
+    _scene,
+)
+from underact.exceptions import InputError
+from underact.model.grasp import Grasp, GraspObject
+from underact.model.hand import Hand
+from underact.model.objects import MeshObject
+
+__all__ = ["Replay", "replay", "spec_from_run"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Replay:
+    """One re-run evaluation.
+
+    Attributes
+    ----------
+    hand
+        The design (the base hand with the design's parameters).
+    obj
+        The object.
+    closing
+        The closing and its analyses; None when the approach touched nothing.
+    grasp
+        The final grasp (posture, palm pose, contacts at full force); None without contacts.
+    """
+
+    hand: Hand
+    obj: MeshObject
+    closing: TendonClosing | None
+    grasp: Grasp | None
+
+
+def spec_from_run(run: Path) -> SweepSpec:
+    """The spec of the sweep in ``run`` (module docstring).
+
+    Raises
+    ------
+    InputError
+        No summary, a hand or mesh file not found or changed since the sweep, or inputs that
+        the rebuilt spec does not reproduce.
+    """
+    path = run / "summary.json"
+    try:
+        inputs: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))["inputs"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise InputError(f"{path}: not a sweep summary ({err})") from err
+    hand = _find_hand(run, inputs["hand"])
+    space = DesignSpace(parameters=tuple(
+        DesignParameter(name=p["name"], kind=p["kind"], entries=tuple(map(tuple, p["entries"])),
+                        low=float(p["min"]), high=float(p["max"]), scale=float(p["scale"]))
+        for p in inputs["design_space"]["parameters"]), equalities=(), tendon_force=1.0,
+        source=str(inputs["design_space"]["source"]))
+    spec = SweepSpec(
+        hand=hand, space=space,
+        grid=tuple(GridAxis(name, tuple(float(v) for v in values))
+                   for name, values in inputs["grid"].items()),
+        objects=tuple(_find_object(run, o) for o in inputs["objects"]),
+        approaches_per_object=int(inputs["approaches_per_object"]), rolls=int(inputs["rolls"]),
+        closing=TendonClosingSettings(**inputs["closing"]), force=float(inputs["force"]),
+        block=int(inputs["block"]))
+    if _located(spec.inputs()) != _located(inputs):
+        raise InputError(f"{path}: the rebuilt sweep does not reproduce the recorded inputs "
+                         "(a newer underact, or edited files?)")
+    return spec
+
+
+def replay(spec: SweepSpec, design: int, grasp: int) -> Replay:
+    """Re-run row (design, grasp) of ``spec`` (indices as in results.csv).
+
+    Raises
+    ------
+    InputError
+        An index outside the sweep.
+    """
+    cache = _cache(spec)
+    offsets = cache.pool.offsets
+    if not (0 <= design < len(spec.designs) and 0 <= grasp < int(offsets[-1])):
+        raise InputError(f"design {design}, grasp {grasp} is not in this sweep "
+                         f"({len(spec.designs)} designs × {int(offsets[-1])} grasps)")
+    obj_index = max(i for i in range(len(cache.objects)) if offsets[i] <= grasp)
+    index = grasp - int(offsets[obj_index])
+    obj = cache.objects[obj_index]
+    scene, reach = _scene(cache, spec, obj_index)
+    mechanism = _mechanism(cache, spec, tuple(float(v) for v in spec.designs[design]))
+    approach = cache.pool.approaches[obj_index][index]
+    touch = _first_touch(cache, scene, reach, mechanism, obj, (obj_index, index), approach,
+                         spec.closing.touch_distance)
+    if touch is None:
+        return Replay(hand=mechanism.hand, obj=obj, closing=None, grasp=None)
+    trace = run_closing(scene, touch, mechanism, force=spec.closing_force(),
+                        settings=spec.closing)
+    grasps = closing_grasps(trace, mechanism.hand, grasp_object=GraspObject(
+        name=obj.name, center_of_mass=obj.center_of_mass, rho=obj.characteristic_length),
+        mu=obj.mu, grasp_id=f"{obj.name}_{approach.id}_d{design}")
+    closing = analyse(mechanism.hand, [trace], [grasps], settings=spec.closing)[0]
+    final = grasps[0][-1] if trace.final.contacts else None
+    return Replay(hand=mechanism.hand, obj=obj, closing=closing, grasp=final)
+
+
+def _candidates(run: Path, source: str) -> list[Path]:
+    path = Path(source)
+    if path.is_absolute():
+        return [path]
+    return [path, run / path, run.parent / path]
+
+
+def _find_hand(run: Path, recorded: dict[str, Any]) -> Hand:
+    source, fingerprint = str(recorded["source"]), str(recorded["fingerprint"])
+    if source.startswith("builtin:"):
+        from underact.model.builtin_hands import load_hand
+
+        hand = load_hand(source.removeprefix("builtin:"))
+        if hand.fingerprint == fingerprint:
+            return hand
+        raise InputError(f"built-in hand {source!r} changed since the sweep")
+    for path in _candidates(run, source):
+        if path.is_file():
+            hand = Hand.from_file(path)
+            if hand.fingerprint == fingerprint:
+                return hand
+    raise InputError(f"hand {source!r} of the sweep not found (looked in the current folder, "
+                     f"{run} and {run.parent}), or changed since the sweep")
+
+
+def _find_object(run: Path, recorded: dict[str, Any]) -> ObjectSpec:
+    source = str(recorded["source"])
+    mu = None if recorded.get("mu") is None else float(recorded["mu"])
+    tries = [source] + [str(p) for p in _candidates(run, source)[1:] if p.is_file()]
+    for where in tries:
+        spec = ObjectSpec(source=where, sha256=str(recorded["sha256"]),
+                          unit=recorded.get("unit", "m"), mu=mu)
+        try:
+            spec.load()
+        except InputError:
+            continue
+        return spec
+    raise InputError(f"object {source!r} of the sweep not found (looked in the current folder, "
+                     f"{run} and {run.parent}), or changed since the sweep")
+
+
+def _located(inputs: dict[str, Any]) -> str:
+    """The inputs as canonical JSON with file locations left out (fingerprints stay)."""
+    from underact.design.store import canonical_json
+
+    plain = json.loads(json.dumps(inputs))
+    plain["hand"].pop("source", None)
+    for obj in plain["objects"]:
+        obj.pop("source", None)
+    return canonical_json(plain)

@@ -1,0 +1,93 @@
+"""Pictures of a report's best and worst grasps (:func:`underact.report.html.grasp_image_paths`).
+
+Pictures are :func:`~underact.report.render.render_grasp` PNGs of :data:`PICTURE_SIZE` px.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from underact.exceptions import InputError
+
+if TYPE_CHECKING:
+    from underact.model.hand import Hand
+    from underact.report.html import GalleryGrasp
+
+__all__ = ["PICTURE_SIZE", "pool_pictures", "sweep_pictures"]
+
+PICTURE_SIZE = (640, 480)
+_SWEEP_KEY = re.compile(r"^design (\d+), grasp (\d+)$")
+
+
+def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> dict[str, Path]:
+    """Re-run each gallery row of a sweep and draw its final grasp with forces.
+
+    Raises
+    ------
+    InputError
+        The sweep's hand or objects cannot be found, or changed since the sweep.
+    """
+    from underact.design.sweep_replay import replay, spec_from_run
+    from underact.report.render import render_grasp
+
+    spec = spec_from_run(run)
+    pictures: dict[str, Path] = {}
+    for number, entry in enumerate(grasps):
+        match = _SWEEP_KEY.match(entry.key)
+        if match is None:
+            continue
+        again = replay(spec, int(match.group(1)), int(match.group(2)))
+        if again.grasp is None or again.closing is None or again.closing.final is None:
+            continue  # touched nothing at the end: nothing to draw
+        path = scratch / f"sweep_{number:03d}.png"
+        render_grasp(again.hand, again.grasp, path, result=again.closing.final,
+                     size=PICTURE_SIZE, object_parts=again.obj.collision_parts())
+        pictures[entry.key] = path
+    return pictures
+
+
+def _pool_hand(pool_file: Path, hand_path: Path | None, sha256: str | None) -> Hand:
+    """The pool's hand file, else the built-in hand it was written from (same sha256)."""
+    from underact.model.builtin_hands import BUILTIN_HANDS, load_hand
+    from underact.model.hand import Hand
+
+    if hand_path is not None and Path(hand_path).is_file():
+        return Hand.from_file(hand_path)
+    for name in BUILTIN_HANDS:
+        hand = load_hand(name)
+        if sha256 is not None and hand.fingerprint == sha256:
+            return hand
+    raise InputError(f"{pool_file}: its hand file {hand_path} is not there")
+
+
+def pool_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> dict[str, Path]:
+    """Draw the gallery's pool grasps (geometry only) when the run holds its ``pool.json``.
+
+    Raises
+    ------
+    InputError
+        The pool's hand file cannot be found.
+    """
+    from underact.cli.render_cmd import object_parts_of
+    from underact.model.grasp_file import load_grasps
+    from underact.report.render import render_grasp
+
+    pool_file = run / "pool.json"
+    if not pool_file.is_file():
+        return {}
+    grasp_set = load_grasps(pool_file)
+    hand = _pool_hand(pool_file, grasp_set.hand_path, grasp_set.hand_sha256)
+    by_id = {g.id: g for g in grasp_set.grasps}
+    pictures: dict[str, Path] = {}
+    for number, entry in enumerate(grasps):
+        grasp = by_id.get(entry.key)
+        if grasp is None:
+            continue
+        path = scratch / f"pool_{number:03d}.png"
+        render_grasp(hand, grasp, path, size=PICTURE_SIZE,
+                     object_parts=object_parts_of(grasp_set, grasp))
+        pictures[entry.key] = path
+    return pictures
