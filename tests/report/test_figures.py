@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from underact.exceptions import InputError
-from underact.report.figures import plot_design_contours
+from underact.report.figures import SEARCH_HISTORY_SIZE, plot_design_contours, plot_search_history
 
 X = np.round(np.arange(0.2, 1.01, 0.2), 10)  # torque ratio, the paper's §4.1 grid
 Y = np.round(np.arange(0.1, 1.01, 0.1), 10)  # stiffness ratio
@@ -62,3 +62,12 @@ def test_contours_reject_bad_input(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="folder"):
         plot_design_contours("t", X, "s", Y, good, tmp_path / "missing" / "fig3.png")
     assert not path.exists()
+
+
+def test_search_history_renders(tmp_path: Path) -> None:
+    path = tmp_path / "history.png"
+    plot_search_history([0.2, 0.5, float("nan"), 0.4, 0.7], path)
+    assert path.stat().st_size > 0 and png_size(path) == SEARCH_HISTORY_SIZE
+    assert [p.name for p in tmp_path.iterdir()] == ["history.png"]
+    with pytest.raises(InputError, match="at least one"):
+        plot_search_history([], tmp_path / "empty.png")

@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import html
 import json
+import math
 import re
 import shutil
 import statistics
@@ -39,7 +40,7 @@ from underact.report.html import GALLERY_SIZE, MARKER, build_report, detect_run_
 report_app = typer.Typer()
 report_app.command()(report)
 
-KINDS = ("sweep", "optimize-gripper", "optimize-hand")
+KINDS = ("sweep", "optimize-gripper", "optimize-hand", "search")
 CHROMIUM = shutil.which("chromium") or next(
     (p for p in ("/usr/bin/chromium",) if Path(p).is_file()), None)
 
@@ -75,8 +76,10 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             root / "hand-pool.json")
     _invoke("optimize", hand, "--pool", root / "hand-pool.json", "--design", design, "--out",
             root / "hand")
+    _invoke("search", "sdm", "--method", "nelder-mead", "--evaluations", 5, "--approaches", 4,
+            "--objects", "glass", "--out", root / "search")
     return {"sweep": root / "sweep", "optimize-gripper": root / "gripper",
-            "optimize-hand": root / "hand"}
+            "optimize-hand": root / "hand", "search": root / "search"}
 
 
 class _Page(HTMLParser):
@@ -344,6 +347,25 @@ def test_the_gallery_hook_pictures_are_copied_into_the_report(
     for name in result.images[-2:]:
         assert (result.out / name).read_bytes() == picture.read_bytes() and name in page.links
     assert "<!--" not in result.index.read_text()
+
+
+def test_the_search_tables_hold_the_numbers_of_the_run(runs: dict[str, Path],
+                                                       tmp_path: Path) -> None:
+    run = runs["search"]
+    result = json.loads((run / "search.json").read_text())["result"]
+    _, page = _make(runs, "search", tmp_path)
+    best = _pairs(page.tables["best"])
+    for name, value in zip(result["space"]["names"], result["best_design"], strict=True):
+        assert _close(best[name], value)
+    assert _close(best["objective (mean stable fraction)"], result["best_value"])
+    assert int(best["evaluations"]) == len(result["history_values"]) == len(
+        page.tables["history"])
+    history = _csv(run / "history.csv")
+    running = -math.inf
+    for row, value in zip(history, result["history_values"], strict=True):
+        running = max(running, value)  # best so far, derived here
+        assert float(row["objective"]) == value and float(row["best_so_far"]) == running
+    assert "images/history.png" in page.links
 
 
 def test_a_replayed_sweep_row_is_the_stored_row(runs: dict[str, Path]) -> None:

@@ -174,6 +174,20 @@ def _print_scores(scores: SweepScores, run: Any) -> None:
                   "(verdict 'error' in results.csv)[/yellow]")
 
 
+def _write_history(out: Path, names: tuple[str, ...], designs: np.ndarray,
+                   values: np.ndarray) -> None:
+    """history.csv (every evaluated design, its objective, the best so far) and history.png."""
+    from underact.report.figures import plot_search_history
+
+    best = np.fmax.accumulate(np.where(np.isfinite(values), values, -np.inf))
+    lines = [",".join(("evaluation", *names, "objective", "best_so_far"))]
+    lines += [",".join((str(i + 1), *(repr(float(v)) for v in design), repr(float(value)),
+                        repr(float(top))))
+              for i, (design, value, top) in enumerate(zip(designs, values, best, strict=True))]
+    write_text_atomic(out / "history.csv", "\n".join(lines) + "\n")
+    plot_search_history(values, out / "history.png")
+
+
 def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
                        evaluations: int, seed: int) -> int:
     """Continuous search (underact.design.search) with the sweep's evaluation as objective."""
@@ -215,6 +229,7 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
                         max_evaluations=evaluations)
     write_json_atomic(out / "search.json", {"inputs": spec.inputs(), "result": result.to_dict(),
                                             "seconds": round(time.perf_counter() - start, 3)})
+    _write_history(out, names, result.history_designs, result.history_values)
     console().print(result.summary(), highlight=False)
-    err.print(f"wrote {out}/search.json", highlight=False)
+    err.print(f"wrote {out}/search.json, history.csv, history.png", highlight=False)
     return 0

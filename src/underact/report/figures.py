@@ -10,7 +10,10 @@ import numpy as np
 
 from underact.exceptions import InputError
 
-__all__ = ["plot_design_contours", "plot_unbalanced_torques"]
+__all__ = ["SEARCH_HISTORY_SIZE", "plot_design_contours", "plot_search_history",
+           "plot_unbalanced_torques"]
+
+SEARCH_HISTORY_SIZE = (960, 480)  # [px] of plot_search_history
 
 
 def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], path: Path, *,
@@ -39,6 +42,44 @@ def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], 
     axes.set_title(title)
     axes.grid(alpha=0.3)
     axes.legend()
+    figure.tight_layout()
+    temporary = path.with_name(f".{path.name}.tmp.png")
+    figure.savefig(temporary)
+    plt.close(figure)
+    temporary.replace(path)
+
+
+def plot_search_history(values: Sequence[float] | np.ndarray, path: Path, *,
+                        title: str = "Design search: objective per evaluation") -> None:
+    """The objective of every evaluated design, in order, and the best so far.
+
+    Parameters
+    ----------
+    values
+        (n,) objective values (larger is better; non-finite ones are not drawn).
+    path
+        PNG of :data:`SEARCH_HISTORY_SIZE` px (written to a temporary name, then moved).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    objective = np.asarray(values, dtype=float)
+    if objective.ndim != 1 or not objective.size:
+        raise InputError("a search history needs at least one objective value")
+    best = np.fmax.accumulate(np.where(np.isfinite(objective), objective, -np.inf))
+    evaluation = np.arange(1, objective.size + 1)
+    figure, axes = plt.subplots(figsize=(SEARCH_HISTORY_SIZE[0] / 120,
+                                         SEARCH_HISTORY_SIZE[1] / 120), dpi=120)
+    axes.plot(evaluation, objective, "o", markersize=4, alpha=0.6, label="evaluated design")
+    axes.step(evaluation, np.where(np.isfinite(best), best, np.nan), where="post",
+              linewidth=1.5, label="best so far")
+    axes.set_xlabel("evaluation")
+    axes.set_ylabel("objective (mean stable fraction)")
+    axes.set_title(title)
+    axes.grid(alpha=0.3)
+    axes.legend(loc="lower right")
     figure.tight_layout()
     temporary = path.with_name(f".{path.name}.tmp.png")
     figure.savefig(temporary)

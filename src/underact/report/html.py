@@ -37,16 +37,18 @@ __all__ = ["GALLERY_SIZE", "MARKER", "GalleryGrasp", "ReportResult", "RunKind", 
 
 MARKER = "underact-report.json"
 GALLERY_SIZE = 5  # grasps in each of the best and worst tables
-RunKind = Literal["optimize-gripper", "optimize-hand", "sweep"]
+RunKind = Literal["optimize-gripper", "optimize-hand", "sweep", "search"]
 _SIGNATURES: dict[RunKind, tuple[str, ...]] = {
     "optimize-gripper": ("table1.csv", "summary.json"),
     "optimize-hand": ("design.json", "unbalanced.csv"),
     "sweep": ("summary.json", "scores.csv"),
+    "search": ("search.json",),
 }
 _TITLES: dict[RunKind, str] = {
     "optimize-gripper": "Global design QP of the paper gripper (underact optimize gripper)",
     "optimize-hand": "Global design QP of a hand (underact optimize HAND.xml)",
     "sweep": "Design sweep (underact sweep)",
+    "search": "Continuous design search (underact search)",
 }
 # Sweep outcomes from best to worst (underact.design.sweep.result_columns).
 _VERDICT_RANK = {"stable": 0, "unbalanced": 1, "slip": 2, "indeterminate": 3, "open": 4,
@@ -471,6 +473,36 @@ def _sweep_sections(run: Path) -> list[_Section]:
             _Section("Per object", per_object), _sweep_gallery(run, int(optimum["index"]))]
 
 
+def _search_sections(run: Path) -> list[_Section]:
+    document = _read_json(run / "search.json")
+    result = document["result"]
+    names = list(result["space"]["names"])
+    best = dict(zip(names, result["best_design"], strict=True))
+    headline = _pairs([*best.items(), ("objective (mean stable fraction)", result["best_value"]),
+                       ("method", result["method"]), ("seed", result["seed"]),
+                       ("evaluations", result["evaluations"]), ("batches", result["batches"]),
+                       ("iterations", result["iterations"]),
+                       ("stop reason", result["stop_reason"]),
+                       ("seconds", document.get("seconds"))], table_id="best")
+    space = _table(("parameter", "lower", "upper"),
+                   list(zip(names, result["space"]["lower"], result["space"]["upper"],
+                            strict=True)), table_id="search-space")
+    values = result["history_values"]
+    best_at = max(range(len(values)), key=lambda i: values[i]) if values else -1
+    history = (_para("Every evaluated design in order (search.json); the best is highlighted.")
+               + _table(("evaluation", *names, "objective"),
+                        [[i + 1, *design, value] for i, (design, value) in enumerate(
+                            zip(result["history_designs"], values, strict=True))],
+                        table_id="history", marked=[best_at]))
+    inputs = _sweep_inputs({"inputs": document["inputs"], "run": {}})
+    return [_Section(inputs.heading, inputs.body.replace(
+                "not recorded by the sweep", "not recorded by the search")),
+            _Section("Best design", headline + "<h3>Search space</h3>\n" + space),
+            _figure(run, "history.png", "Search history",
+                    "history.png: the objective of every evaluated design and the best so far."),
+            _Section("Evaluations", history)]
+
+
 def _sweep_inputs(summary: Mapping[str, Any]) -> _Section:
     inputs, timing = dict(summary["inputs"]), summary.get("run", {})
     hand = inputs.pop("hand", {})
@@ -639,4 +671,5 @@ _SECTION_BUILDERS: dict[RunKind, Callable[[Path], list[_Section]]] = {
     "optimize-gripper": _gripper_sections,
     "optimize-hand": _hand_sections,
     "sweep": _sweep_sections,
+    "search": _search_sections,
 }
