@@ -19,7 +19,7 @@ from underact.cli.render_cmd import EPILOG, object_parts_of, render
 from underact.exceptions import InputError, ModelError, ProblemDefinitionError
 from underact.model.builtin import finger_link_frames
 from underact.model.collision import CollisionPart
-from underact.model.demo import DEMO_TENSION_N, demo_fingers, demo_hand_xml
+from underact.model.demo import demo_fingers, demo_hand_xml
 from underact.model.grasp import Grasp, GraspObject
 from underact.model.grasp_file import load_grasps, save_grasps
 from underact.model.hand import Hand
@@ -52,18 +52,6 @@ def assert_png(path: Path, size: tuple[int, int]) -> None:
     assert path.stat().st_size > 0
     assert png_size(path) == size
     assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary left behind
-
-
-@pytest.fixture(scope="module")
-def demo() -> tuple[Hand, list[Grasp]]:
-    return underact.load_demo()
-
-
-@pytest.fixture(scope="module")
-def results(demo: tuple[Hand, list[Grasp]]) -> list[EquilibriumResult]:
-    hand, grasps = demo
-    return [analyze_grasp(hand, g, actuation=GivenTension({"hand": DEMO_TENSION_N}),
-                          backend="nnls") for g in grasps]
 
 
 def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

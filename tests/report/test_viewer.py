@@ -14,13 +14,11 @@ import typer
 from typer.testing import CliRunner
 
 import underact
-from underact.analysis.actuation import GivenTension
 from underact.analysis.closing import TendonMechanism
-from underact.analysis.equilibrium import analyze_grasp
 from underact.analysis.result import EquilibriumResult, Verdict
 from underact.exceptions import InputError
 from underact.model.collision import CollisionPart
-from underact.model.demo import DEMO_TENSION_N, demo_hand_xml
+from underact.model.demo import demo_hand_xml
 from underact.model.grasp import Grasp
 from underact.model.grasp_file import save_grasps
 from underact.model.hand import Hand
@@ -38,18 +36,6 @@ from underact.report.viewer import (  # noqa: E402  (after the skip: viser is an
 # a cylinder under the demo gripper: its fingers touch it while closing (as test_render.py)
 CYLINDER = (CollisionPart(kind="cylinder", size=(0.018, 0.03), position=np.array([0, 0, -0.04]),
                           quaternion=np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0])),)
-
-
-@pytest.fixture(scope="module")
-def demo() -> tuple[Hand, list[Grasp]]:
-    return underact.load_demo()
-
-
-@pytest.fixture(scope="module")
-def results(demo: tuple[Hand, list[Grasp]]) -> list[EquilibriumResult]:
-    hand, grasps = demo
-    return [analyze_grasp(hand, g, actuation=GivenTension({"hand": DEMO_TENSION_N}),
-                          backend="nnls") for g in grasps]
 
 
 def free_port() -> int:
