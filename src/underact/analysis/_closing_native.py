@@ -49,9 +49,7 @@ def native_path(closer: Closer) -> NativePath | None:
         return None
     scene, settings = closer.scene, closer.settings
     model, data = scene.model, scene.data
-    model.body_pos[scene._base_id] = closer.pose.position
-    model.body_quat[scene._base_id] = closer.pose.quaternion
-    data.qpos[scene._nv:scene._nv + 7] = scene._object_qpos
+    scene.pose_base(closer.pose)  # the kernel writes the joints and runs the kinematics
     nv, nbody = len(closer.mechanism.rest), model.nbody
     ramps, postures = np.zeros(nv + 1), np.zeros((nv + 1, nv))
     touched = np.zeros((nv + 1, nbody), dtype=np.bool_)

@@ -32,9 +32,11 @@ from typing import Any
 
 import numpy as np
 
+from underact.analysis.actuation import GivenTension
 from underact.analysis.approach import Approach, sample_approaches
 from underact.analysis.autograsp import ClosingSettings, approach_until_contact, hand_reach
 from underact.analysis.closing import (
+    ClosingTrace,
     TendonClosing,
     TendonClosingSettings,
     TendonMechanism,
@@ -48,7 +50,7 @@ from underact.design.design_file import DesignSpace
 from underact.design.linear_design import design_variant
 from underact.exceptions import InputError, UnderactError
 from underact.model.annotations import HandAnnotations
-from underact.model.grasp import GraspObject
+from underact.model.grasp import Grasp, GraspObject
 from underact.model.hand import Hand
 from underact.model.objects import MeshObject, Unit, get_object
 from underact.model.pose import Pose
@@ -56,8 +58,8 @@ from underact.model.scene import Scene
 from underact.typed import FloatArray
 
 __all__ = ["ApproachPool", "GridAxis", "ObjectSpec", "SweepSpec", "SweepTask", "approach_pool",
-           "design_grid", "evaluate_task", "parse_grid", "result_columns", "row_is_stable",
-           "sweep_tasks"]
+           "design_grid", "evaluate_task", "parse_grid", "result_columns", "row_grasp_id",
+           "row_grasps", "row_is_stable", "sweep_tasks"]
 
 _CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
 _MAX_AXIS_VALUES = 10_000  # per grid axis: a mistyped step must not exhaust memory
@@ -406,8 +408,6 @@ def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
     scene, reach = _scene(cache, spec, task.obj)
     mechanism = _mechanism(cache, spec, task.values)
     obj = cache.objects[task.obj]
-    grasp_object = GraspObject(name=obj.name, center_of_mass=obj.center_of_mass,
-                               rho=obj.characteristic_length)
     offset = cache.pool.offsets[task.obj]
     force = spec.closing_force()
     approaches = [cache.pool.approaches[task.obj][i] for i in task.approaches]
@@ -420,11 +420,10 @@ def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
     for k, touch in enumerate(touches):
         if touch is None:
             continue
-        grasp_id = f"{obj.name}_{approaches[k].id}_d{task.design}"
+        grasp_id = row_grasp_id(obj, approaches[k], task.design)
         try:  # an input the analysis refuses (e.g. a degenerate contact) fails this row only
             trace = trace_closing(scene, touch, mechanism, force=force, settings=spec.closing)
-            prepared.append(closing_grasps(trace, mechanism.hand, grasp_object=grasp_object,
-                                           mu=obj.mu, grasp_id=grasp_id))
+            prepared.append(row_grasps(trace, mechanism, obj, grasp_id))
         except UnderactError as err:
             outcomes[k] = ("error", 0, 0, 0, 0, None, None, force,
                            f"{grasp_id}: {type(err).__name__}: {err}")
@@ -436,6 +435,19 @@ def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
         outcomes[k] = _outcome(closing, force)
     return [(task.design, offset + i, *task.values, obj.name, approach.id, *outcome)
             for i, approach, outcome in zip(task.approaches, approaches, outcomes, strict=True)]
+
+
+def row_grasp_id(obj: MeshObject, approach: Approach, design: int) -> str:
+    """The id prefix of a row's analysed grasps (object, approach, design index)."""
+    return f"{obj.name}_{approach.id}_d{design}"
+
+
+def row_grasps(trace: ClosingTrace, mechanism: TendonMechanism, obj: MeshObject,
+               grasp_id: str) -> tuple[list[Grasp], list[GivenTension]]:
+    """The grasps and forces a row analyses (:func:`closing_grasps` on the object)."""
+    return closing_grasps(trace, mechanism.hand, grasp_object=GraspObject(
+        name=obj.name, center_of_mass=obj.center_of_mass, rho=obj.characteristic_length),
+        mu=obj.mu, grasp_id=grasp_id)
 
 
 def _outcome(closing: TendonClosing, force: float) -> tuple[Any, ...]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from underact.analysis.closing import TendonClosing, TendonClosingSettings, closing_grasps
+from underact.analysis.closing import TendonClosing, TendonClosingSettings
 from underact.analysis.closing import analyse_prepared as analyse
 from underact.analysis.closing import trace_closing as run_closing
 from underact.design.design_file import DesignParameter, DesignSpace
@@ -28,9 +28,11 @@ from underact.design.sweep import (
     _first_touch,
     _mechanism,
     _scene,
+    row_grasp_id,
+    row_grasps,
 )
 from underact.exceptions import InputError
-from underact.model.grasp import Grasp, GraspObject
+from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.model.objects import MeshObject
 
@@ -118,9 +120,7 @@ def replay(spec: SweepSpec, design: int, grasp: int) -> Replay:
         return Replay(hand=mechanism.hand, obj=obj, closing=None, grasp=None)
     trace = run_closing(scene, touch, mechanism, force=spec.closing_force(),
                         settings=spec.closing)
-    grasps = closing_grasps(trace, mechanism.hand, grasp_object=GraspObject(
-        name=obj.name, center_of_mass=obj.center_of_mass, rho=obj.characteristic_length),
-        mu=obj.mu, grasp_id=f"{obj.name}_{approach.id}_d{design}")
+    grasps = row_grasps(trace, mechanism, obj, row_grasp_id(obj, approach, design))
     closing = analyse(mechanism.hand, [trace], [grasps], settings=spec.closing)[0]
     final = grasps[0][-1] if trace.final.contacts else None
     return Replay(hand=mechanism.hand, obj=obj, closing=closing, grasp=final)

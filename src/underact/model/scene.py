@@ -175,14 +175,17 @@ class Scene:
         model.geom_gap[:] = 0.0
 
     # ------------------------------------------------------------------ posing
+    def pose_base(self, base_pose: Pose) -> None:
+        """Write the palm pose and the object's fixed pose (kinematics not run)."""
+        self.model.body_pos[self._base_id] = base_pose.position
+        self.model.body_quat[self._base_id] = base_pose.quaternion
+        self.data.qpos[self._nv:self._nv + 7] = self._object_qpos
+
     def place(self, base_pose: Pose, joint_values: FloatArray) -> None:
         """Pose the hand and run kinematics (distances and contacts are measured on demand)."""
-        model, data = self.model, self.data
-        model.body_pos[self._base_id] = base_pose.position
-        model.body_quat[self._base_id] = base_pose.quaternion
-        data.qpos[:self._nv] = joint_values
-        data.qpos[self._nv:self._nv + 7] = self._object_qpos
-        mujoco.mj_kinematics(model, data)
+        self.pose_base(base_pose)
+        self.data.qpos[:self._nv] = joint_values
+        mujoco.mj_kinematics(self.model, self.data)
 
     def body_distances(self, bodies: BoolArray | None = None,
                        horizon: FloatArray | float | None = None) -> FloatArray:

@@ -51,15 +51,16 @@ def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> 
 
 def _pool_hand(pool_file: Path, hand_path: Path | None, sha256: str | None) -> Hand:
     """The pool's hand file, else the built-in hand it was written from (same sha256)."""
-    from underact.model.builtin_hands import BUILTIN_HANDS, load_hand
+    import hashlib
+
+    from underact.model.builtin_hands import BUILTIN_HANDS, builtin_hand_xml, load_hand
     from underact.model.hand import Hand
 
     if hand_path is not None and Path(hand_path).is_file():
         return Hand.from_file(hand_path)
-    for name in BUILTIN_HANDS:
-        hand = load_hand(name)
-        if sha256 is not None and hand.fingerprint == sha256:
-            return hand
+    for name in BUILTIN_HANDS:  # a Hand's fingerprint is the sha256 of its MJCF text
+        if hashlib.sha256(builtin_hand_xml(name).encode()).hexdigest() == sha256:
+            return load_hand(name)
     raise InputError(f"{pool_file}: its hand file {hand_path} is not there")
 
 

@@ -209,6 +209,7 @@ class PoolViewer:
             raise InputError(f"{len(self.results)} results for {len(self.grasps)} grasps")
         self._parts = object_parts or (lambda grasp: None)
         self._edges = friction_edges
+        self.verdict = _ALL  # the filter's choice
         self.shown: tuple[int, ...] = tuple(range(len(self.grasps)))  # indices the filter keeps
         self.current = 0  # index into ``grasps``
         self.trace: ClosingTrace | None = None
@@ -252,6 +253,7 @@ class PoolViewer:
         if verdict not in self.verdicts:
             raise InputError(f"no grasp has verdict {verdict!r}; choose one of "
                              f"{', '.join(self.verdicts)}")
+        self.verdict = verdict
         self.shown = tuple(i for i, r in enumerate(self.results)
                            if verdict == _ALL or _verdict_label(r) == verdict)
         slider = self._gui["grasp"]
@@ -368,8 +370,7 @@ class PoolViewer:
 
     def _on_verdict(self) -> None:
         chosen = str(self._gui["verdict"].value)
-        if self.shown != tuple(i for i, r in enumerate(self.results)
-                               if chosen == _ALL or _verdict_label(r) == chosen):
+        if chosen != self.verdict:  # not the echo of filter() setting the dropdown
             self.filter(chosen)
 
     def _on_grasp(self) -> None:
