@@ -341,3 +341,36 @@ def test_a_worker_serving_two_sweeps_in_turn_gives_each_its_own_rows(
     monkeypatch.setattr(sweep_module, "_CACHE", threading.local())
     cold = _run(second, tmp_path / "cold.sqlite", workers=1)
     assert warm == cold
+
+
+def test_tasks_pause_the_collector_and_restore_it_whatever_the_threads_do() -> None:
+    import gc
+
+    paused = sweep_module._collector_paused
+    assert gc.isenabled()
+    inside, release = threading.Barrier(3), threading.Event()
+
+    def task() -> None:
+        with paused():
+            inside.wait()
+            release.wait()
+
+    threads = [threading.Thread(target=task) for _ in range(2)]
+    for thread in threads:
+        thread.start()
+    inside.wait()
+    assert not gc.isenabled()  # both tasks running
+    release.set()
+    for thread in threads:
+        thread.join()
+    assert gc.isenabled()
+    with pytest.raises(RuntimeError), paused():
+        raise RuntimeError
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with paused():
+            pass
+        assert not gc.isenabled()  # a collector the caller turned off stays off
+    finally:
+        gc.enable()

@@ -247,3 +247,23 @@ def test_detected_contacts_become_the_contacts_the_constructor_makes() -> None:
                            normal=np.array([1.0, 0.0, 0.0]), distance=0.0)
     with pytest.raises(GeometryError, match="finite"):
         made.to_contact(0.5)
+
+
+def test_merging_refuses_degenerate_points_and_normals() -> None:
+    from underact.model.scene import _merge
+
+    bodies = np.array([0, 0, 1])
+    normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    points = np.array([[0.0, 0.0, 0.0], [0.001, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    gaps = np.array([0.0, -0.001, 0.002])
+    merged = _merge(bodies, points, normals, gaps, 0.005, ("palm", "finger"))
+    assert [c.body for c in merged] == ["palm", "finger"]  # the first two share a cluster
+    np.testing.assert_allclose(merged[0].point, [0.0005, 0.0, 0.0])
+    assert merged[0].distance == -0.001
+    for broken in (lambda p, n: p.__setitem__((2, 1), np.nan),
+                   lambda p, n: n.__setitem__(2, [0.0, 0.0, 0.0]),
+                   lambda p, n: n.__setitem__((2, 0), np.inf)):
+        bad_points, bad_normals = points.copy(), normals.copy()
+        broken(bad_points, bad_normals)
+        with pytest.raises(GeometryError, match="'finger'"):
+            _merge(bodies, bad_points, bad_normals, gaps, 0.005, ("palm", "finger"))

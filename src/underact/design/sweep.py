@@ -22,11 +22,13 @@ them (cached per process).
 
 from __future__ import annotations
 
+import gc
 import itertools
 import math
 import re
 import threading
 from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -403,6 +405,42 @@ def _cache(spec: SweepSpec) -> _WorkerCache:
 
 def evaluate_task(task: SweepTask) -> list[tuple[Any, ...]]:
     """Run one task; returns its store rows ``(design, grasp, *values)``."""
+    with _collector_paused():
+        return _evaluate(task)
+
+
+class _CollectorPause:
+    """Tasks running with the collector paused, and whether it was enabled before them."""
+
+    lock = threading.Lock()
+    running = 0
+    was_enabled = False
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector while a task runs (thread-safe, nestable).
+
+    A task allocates many short-lived objects; each full collection would walk the worker's
+    long-lived caches (scenes, hands, first touches), which cost about 5 % of a task. Reference
+    counting still frees everything at once; cycles wait for the next collection after the
+    last running task ends.
+    """
+    with _CollectorPause.lock:
+        if _CollectorPause.running == 0:
+            _CollectorPause.was_enabled = gc.isenabled()
+            gc.disable()
+        _CollectorPause.running += 1
+    try:
+        yield
+    finally:
+        with _CollectorPause.lock:
+            _CollectorPause.running -= 1
+            if _CollectorPause.running == 0 and _CollectorPause.was_enabled:
+                gc.enable()
+
+
+def _evaluate(task: SweepTask) -> list[tuple[Any, ...]]:
     spec = task.spec
     cache = _cache(spec)
     scene, reach = _scene(cache, spec, task.obj)

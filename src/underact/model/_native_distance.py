@@ -113,14 +113,16 @@ def _box_gap(xmat: FloatArray, aabb: FloatArray, g: int, q: int, centre_g: Float
 
 @njit(cache=True, error_model="numpy")
 def merge_clusters(bodies: IntArray, points: FloatArray, normals: FloatArray, gaps: FloatArray,
-                   merge_distance: float, cosine: float
-                   ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+                   merge_distance: float, cosine: float, unit_tolerance: float
+                   ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, int]:
     """Greedy merge of same-body contacts, in order.
 
     A contact joins the first earlier cluster of the same body whose first member is within
     ``merge_distance`` [m] with a normal within ``arccos(cosine)``; else it starts a cluster.
     Returns, per cluster (numbered by first member): its first member's index (k,), the mean
-    point (k, 3), the normalised mean normal (k, 3) and the least gap (k,).
+    point (k, 3), the normalised mean normal (k, 3) and the least gap (k,); then the first
+    cluster whose point or normal is not finite or whose normal's squared length is not within
+    ``unit_tolerance`` of 1 (degenerate input), or -1.
     """
     heads = np.zeros(bodies.size, dtype=np.intp)
     points_sum = np.zeros((bodies.size, 3))
@@ -149,10 +151,15 @@ def merge_clusters(bodies: IntArray, points: FloatArray, normals: FloatArray, ga
         normals_sum[label] += normals[i]
         members[label] += 1.0
         least[label] = min(least[label], gaps[i])
+    bad = -1
     for c in range(count):
         points_sum[c] /= members[c]
         normals_sum[c] /= np.sqrt(np.sum(normals_sum[c] ** 2))
-    return heads[:count], points_sum[:count], normals_sum[:count], least[:count]
+        square = np.sum(normals_sum[c] ** 2)
+        finite = np.isfinite(square) and np.all(np.isfinite(points_sum[c]))
+        if bad < 0 and not (finite and abs(square - 1.0) <= unit_tolerance):
+            bad = c
+    return heads[:count], points_sum[:count], normals_sum[:count], least[:count], bad
 
 
 @njit(cache=True, error_model="numpy")

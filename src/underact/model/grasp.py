@@ -184,7 +184,7 @@ class Grasp:
         values = {}
         for name, value in dict(self.joint_values).items():
             value = float(value)
-            if not np.isfinite(value):
+            if not math.isfinite(value):
                 raise ProblemDefinitionError(f"grasp {self.id!r}: joint {name!r} is {value}")
             values[str(name)] = value
         object.__setattr__(self, "joint_values", MappingProxyType(values))

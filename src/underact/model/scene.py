@@ -347,13 +347,11 @@ def _merge(bodies: IntArray, points: FloatArray, normals: FloatArray, dist: Floa
     Only contacts whose normals are within 60° of the cluster's first are merged: a link touching
     both sides of a thin wall, or two faces at a crease, keeps one contact per side.
     """
-    first, centre, normal, closest = merge_clusters(bodies, points, normals, dist,
-                                                    float(merge_distance), _MERGE_COSINE)
-    bad = ~(np.isfinite(centre).all(axis=1) & np.isfinite(normal).all(axis=1)
-            & (np.abs(np.einsum("ij,ij->i", normal, normal) - 1.0) <= NORMAL_UNIT_TOL))
-    if bad.any():
+    first, centre, normal, closest, bad = merge_clusters(
+        bodies, points, normals, dist, float(merge_distance), _MERGE_COSINE, NORMAL_UNIT_TOL)
+    if bad >= 0:
         raise GeometryError(f"contact detection gave a non-finite point or normal on "
-                            f"{names[bodies[first[bad][0]]]!r} (degenerate geometry?)")
+                            f"{names[bodies[first[bad]]]!r} (degenerate geometry?)")
     centre.setflags(write=False)  # rows are handed out as read-only, checked arrays
     normal.setflags(write=False)
     return [DetectedContact(body=names[bodies[f]], point=c, normal=n, distance=d)
