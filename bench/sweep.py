@@ -9,16 +9,25 @@ throw-away store, and prints evaluations/s against the paper's 20 000 evaluation
 * ``N``: N local worker processes (the 1 → 2 scaling compares these two, measured alike: task
   pickling, result streaming and the driver's store writes included).
 
-Every configuration runs in a fresh Python process (nothing warm is inherited from another) and
-first runs a warm-up sweep of one design (workers import underact, compile the distance loops,
-load the objects and compute every approach's first touch, which all designs share); the timed
-sweep then runs the other designs on the same, warm workers. Both times are printed.
+With ``--repeat N`` the configurations run in N rounds, one run of each per round, so that a
+slow spell of the shared machine hits all of them alike; the scaling is the median of the rounds'
+own 1 → 2 ratios. Every configuration runs in a fresh Python process (nothing warm is inherited
+from another) and first runs a warm-up sweep of one design (workers import underact, compile the
+distance loops, load the objects and compute every approach's first touch, which all designs
+share); the timed sweep then runs the other designs on the same, warm workers. Both times are
+printed.
+
+The 1 → 2 scaling is printed next to this machine's own ceiling, measured alike (one fresh
+process, then two at once, throughput ratio) on two reference loads: a pure-Python loop that
+stays in registers and L1, and a pointer chase over 16 MiB (beyond one core's L2, within the
+shared L3). On a shared VM neither need reach ×2; the sweep's scaling is bounded by them.
 
     .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches × 5 objects
-    .venv/bin/python bench/sweep.py --repeat 3       # median of 3 fresh runs per configuration
+    .venv/bin/python bench/sweep.py --repeat 3       # 3 rounds of fresh runs; medians
     .venv/bin/python bench/sweep.py --quick          # 4 designs × 50 approaches
     .venv/bin/python bench/sweep.py --designs 20 --approaches 100 --workers serial 1 2
     .venv/bin/python bench/sweep.py --memory 1000000  # driver peak RSS for 10^6 (stub) rows
+    .venv/bin/python bench/sweep.py --ceiling-only   # only the machine's 1 → 2 process ceiling
 """
 
 from __future__ import annotations
@@ -35,6 +44,52 @@ from pathlib import Path
 from typing import Any
 
 PAPER_RATE = 20_000 / (15 * 60)  # evaluations per second in the paper (one object, 15 min)
+CHASE_BYTES = 16 * 2**20  # working set of the memory-bound reference load
+REFERENCES = {"compute": "pure-Python loop", "memory": "16 MiB pointer chase"}
+
+
+def _reference(kind: str) -> float:
+    """Seconds one reference load takes in this process (after its set-up)."""
+    if kind == "compute":
+        start = time.perf_counter()
+        total = 0
+        for i in range(30_000_000):
+            total += i * i % 7
+        return time.perf_counter() - start
+    import numpy as np
+    from numba import njit
+
+    @njit(cache=False)
+    def chase(successor: np.ndarray, steps: int) -> int:
+        index = 0
+        for _ in range(steps):
+            index = successor[index]
+        return index
+
+    size = CHASE_BYTES // 8
+    order = np.random.default_rng(0).permutation(size)
+    successor = np.zeros(size, dtype=np.int64)
+    successor[order] = np.roll(order, 1)  # one cycle through every slot, in random order
+    chase(successor, 10)
+    start = time.perf_counter()
+    chase(successor, 15_000_000)
+    return time.perf_counter() - start
+
+
+def _ceiling(kind: str, repeat: int) -> tuple[float, list[float]]:
+    """Median (and all) 1 → 2 process throughput ratios of a reference load, fresh processes."""
+    command = [sys.executable, __file__, "--reference", kind]
+
+    def timed(count: int) -> list[float]:
+        processes = [subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
+                     for _ in range(count)]
+        outputs = [p.communicate()[0] for p in processes]
+        if any(p.returncode for p in processes):
+            raise RuntimeError(f"reference load {kind!r} failed")
+        return [float(out.strip().splitlines()[-1]) for out in outputs]
+
+    ratios = sorted(2 * timed(1)[0] / max(timed(2)) for _ in range(max(1, repeat)))
+    return ratios[len(ratios) // 2], ratios
 
 
 def _grid(designs: int) -> str:
@@ -133,6 +188,12 @@ def main() -> None:
                         help="fresh-process runs per configuration; the median is reported "
                              "(the machine is shared: use 3 or more for numbers you quote)")
     parser.add_argument("--one", help=argparse.SUPPRESS)  # run one configuration, print JSON
+    parser.add_argument("--reference", choices=sorted(REFERENCES),
+                        help=argparse.SUPPRESS)  # time one reference load, print seconds
+    parser.add_argument("--ceiling-only", action="store_true",
+                        help="only measure the machine's 1 → 2 process scaling ceiling")
+    parser.add_argument("--no-ceiling", action="store_true",
+                        help="skip the machine-ceiling measurement (about 10 s per repeat)")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--memory", type=int, metavar="N",
@@ -148,13 +209,20 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as folder:
             print(json.dumps(_measure(args.one, args.designs, args.approaches, Path(folder))))
         return
+    if args.reference:
+        print(_reference(args.reference))
+        return
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}")
+    ceilings = {} if args.no_ceiling else _print_ceilings(args.repeat)
+    if args.ceiling_only:
+        return
     print(f"SDM study subset: {args.designs} designs × {args.approaches} approaches × 5 objects")
+    rounds = [{workers: _fresh_process(workers, args.designs, args.approaches)
+               for workers in args.workers} for _ in range(max(1, args.repeat))]
     results = {}
     for workers in args.workers:
-        runs = sorted((_fresh_process(workers, args.designs, args.approaches)
-                       for _ in range(max(1, args.repeat))), key=lambda r: r["rate"])
+        runs = sorted((r[workers] for r in rounds), key=lambda r: r["rate"])
         row = runs[len(runs) // 2]
         row["rates"] = [r["rate"] for r in runs]
         results[workers] = row
@@ -166,14 +234,29 @@ def main() -> None:
               + (f"; median of {len(row['rates'])}: "
                  f"{', '.join(f'{r:.0f}' for r in row['rates'])} /s" if args.repeat > 1 else ""))
     if "1" in results:
-        for workers, row in results.items():
+        for workers in results:
             if workers not in ("serial", "1"):
-                print(f"scaling 1 → {workers} worker processes: "
-                      f"×{row['rate'] / results['1']['rate']:.2f}")
+                ratios = sorted(r[workers]["rate"] / r["1"]["rate"] for r in rounds)
+                results[workers]["scaling"] = ratios
+                print(f"scaling 1 → {workers} worker processes: ×{ratios[len(ratios) // 2]:.2f}"
+                      + (f" (median of the rounds' ratios: "
+                         f"{', '.join(f'{x:.2f}' for x in ratios)})" if len(ratios) > 1 else ""))
     print("targets (issue 5): ≥ 2 000 evaluations/s on 2 cores (≥ 100× the paper), "
           "≥ 1.8× from one to two workers")
     if args.json:
-        args.json.write_text(json.dumps(results, indent=2) + "\n")
+        args.json.write_text(json.dumps({"sweep": results, "ceilings": ceilings}, indent=2)
+                             + "\n")
+
+
+def _print_ceilings(repeat: int) -> dict[str, list[float]]:
+    """Measure and print the machine's 1 → 2 process ceiling for each reference load."""
+    ceilings = {}
+    for kind, label in REFERENCES.items():
+        median, ratios = _ceiling(kind, repeat)
+        ceilings[kind] = ratios
+        print(f"machine ceiling 1 → 2 processes, {label}: ×{median:.2f}"
+              + (f" (median of {', '.join(f'{r:.2f}' for r in ratios)})" if repeat > 1 else ""))
+    return ceilings
 
 
 if __name__ == "__main__":
