@@ -12,10 +12,11 @@ throw-away store, and prints evaluations/s against the paper's 20 000 evaluation
 With ``--repeat N`` the configurations run in N rounds, one run of each per round, so that a
 slow spell of the shared machine hits all of them alike; the scaling is the median of the rounds'
 own 1 → 2 ratios. Every configuration runs in a fresh Python process (nothing warm is inherited
-from another) and first runs a warm-up sweep of one design (workers import underact, compile the
-distance loops, load the objects and compute every approach's first touch, which all designs
-share); the timed sweep then runs the other designs on the same, warm workers. Both times are
-printed.
+from another) and first runs a warm-up sweep of one design on the first block of approaches of
+each object (workers import underact, load the numba kernels, load the objects and build their
+scenes); the timed sweep then runs the other designs on the same, warm workers, and computes the
+other blocks' first touches (which all designs share) itself, as a real sweep does. Both times
+are printed.
 
 The 1 → 2 scaling is printed next to this machine's own ceiling, measured alike (one fresh
 process, then two at once, throughput ratio) on two reference loads: a pure-Python loop that
@@ -105,6 +106,7 @@ def _measure(workers: str, designs: int, approaches: int, folder: Path) -> dict[
     from concurrent.futures import Executor, ProcessPoolExecutor
 
     from underact.design.executors import open_executor
+    from underact.design.sweep import ApproachPool
     from underact.design.sweep_builtin import builtin_sweep
     from underact.design.sweep_run import open_sweep_store, run_sweep, spec_pool
 
@@ -112,13 +114,15 @@ def _measure(workers: str, designs: int, approaches: int, folder: Path) -> dict[
                               approaches_per_object=approaches)
     spec = builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches)
     pool = spec_pool(spec)
+    # the warm-up runs the first block of each object only (the workers index the full pool)
+    warm_pool = ApproachPool(pool.objects, tuple(a[:warm_spec.block] for a in pool.approaches))
     count = 1 if workers == "serial" else int(workers)
     start = time.perf_counter()
     executor: Executor
     with (open_executor(workers=1) if workers == "serial"
           else ProcessPoolExecutor(max_workers=count)) as executor:
         with open_sweep_store(warm_spec, folder / "warm.sqlite", resume=False) as store:
-            warm = run_sweep(warm_spec, store, executor=executor, pool=pool,
+            warm = run_sweep(warm_spec, store, executor=executor, pool=warm_pool,
                              max_in_flight=4 * count)
         with open_sweep_store(spec, folder / "timed.sqlite", resume=False) as store:
             timed = run_sweep(spec, store, executor=executor, pool=pool,
@@ -144,8 +148,10 @@ def _stub_rows(task: object) -> list[tuple[object, ...]]:
 
     assert isinstance(task, SweepTask)
     offset = sum(len(a) for a in _POOL[0].approaches[:task.obj]) if _POOL else 0
-    return [(task.design, offset + i, *task.values, "object", f"a{i}", "unbalanced", 0, 0, 1, 2,
-             1.0, 1.0, 30.0, None) for i in task.approaches]
+    return [(design, offset + i, *values, "object", f"a{i}", "unbalanced", 0, 0, 1, 2,
+             1.0, 1.0, 30.0, None)
+            for design, values in zip(task.designs, task.values, strict=True)
+            for i in task.approaches]
 
 
 _POOL: list[object] = []

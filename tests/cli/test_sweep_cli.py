@@ -34,7 +34,8 @@ from underact.model.sdm_hand import FINGER_NAMES, PROXIMAL_ARM, PROXIMAL_STIFFNE
 SMALL_GRID = "torque_ratio=0.2;0.6,stiffness_ratio=0.3;1.0"
 SMALL = ("--approaches", "4", "--objects", "glass,mug", "--grid", SMALL_GRID)
 SMALL_TOTAL = 4 * 2 * 4
-# Several seconds on one worker: 18 tasks (one per design × object), rows arrive task by task.
+# Several seconds on one worker: 3 tasks (one per object, each its 6 designs × 8 approaches);
+# rows arrive task by task.
 BIG = ("--approaches", "8", "--objects", "glass,mug,flask",
        "--grid", "torque_ratio=0.2;0.6,stiffness_ratio=0.3;0.6;1.0")
 BIG_TOTAL = 6 * 3 * 8

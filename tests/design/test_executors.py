@@ -249,3 +249,16 @@ def test_bad_arguments() -> None:
             pass
     with pytest.raises(InputError, match="max_in_flight"):
         stream_results(SerialExecutor(), cpu_task, [1], max_in_flight=0)
+
+
+def test_serial_stream_yields_each_result_before_running_the_next_task() -> None:
+    ran: list[int] = []
+
+    def task(n: int) -> int:
+        ran.append(n)
+        return n * n
+
+    with open_executor(workers=1) as executor:
+        assert isinstance(executor, SerialExecutor)
+        for n, square in stream_results(executor, task, range(5), max_in_flight=4):
+            assert ran == list(range(n + 1)) and square == n * n  # nothing ran ahead

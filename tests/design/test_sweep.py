@@ -169,16 +169,37 @@ def test_tasks_are_the_fixed_blocks_not_all_stored_object_major() -> None:
     pool = spec_pool(spec)
     assert pool.offsets == (0, 3, 6)  # blocks per design and object: approaches (0, 1), (2,)
     done = np.zeros((len(spec.designs), pool.size), dtype=bool)
-    done[1, [0, 1]] = True  # design 1, glass, block (0, 1): stored, skipped
+    done[1, [0, 1]] = True  # design 1, glass, block (0, 1): stored, left out
     done[1, 4] = True  # design 1, mug, block (0, 1) half stored: runs whole
     done[3, :] = True  # design 3: all stored
-    tasks = [(t.obj, t.design, t.approaches) for t in sweep_tasks(spec, pool, done=done)]
-    expected = [(obj, design, block) for obj in (0, 1) for design in range(4)
-                for block in ((0, 1), (2,))
+    expected = [(obj, design, block) for obj in (0, 1) for block in ((0, 1), (2,))
+                for design in range(4)
                 if design != 3 and (obj, design, block) != (0, 1, (0, 1))]
-    assert tasks == expected
+    for per_task in (1, 2, 10):
+        tasks = list(sweep_tasks(spec, pool, done=done, designs_per_task=per_task))
+        assert [(t.obj, d, t.approaches) for t in tasks for d in t.designs] == expected
+        assert all(1 <= len(t.designs) <= per_task for t in tasks)
+        assert len(tasks) == sum(-(-len(designs) // per_task) for designs in (
+            [0, 2], [0, 1, 2], [0, 1, 2], [0, 1, 2]))  # pending designs per (object, block)
     for task in sweep_tasks(spec, pool):
-        assert task.values == tuple(spec.designs[task.design])
+        assert task.values == tuple(tuple(spec.designs[d]) for d in task.designs)
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(InputError, match="designs_per_task"):
+            sweep_tasks(spec, pool, designs_per_task=bad)  # type: ignore[arg-type]
+
+
+def test_rows_do_not_depend_on_how_designs_are_grouped_into_tasks() -> None:
+    spec = _spec(block=3)
+    pool = spec_pool(spec)
+
+    def rows(per_task: int) -> list[tuple[Any, ...]]:
+        found = [r for t in sweep_tasks(spec, pool, designs_per_task=per_task)
+                 for r in evaluate_task(t)]
+        return sorted(_as_stored(found), key=lambda r: (r[0], r[1]))
+
+    one = rows(1)
+    assert len(one) == len(spec.designs) * pool.size
+    assert rows(3) == one and rows(len(spec.designs)) == one
 
 
 # ---------------------------------------------------------------------------- score_sweep
@@ -293,14 +314,15 @@ def test_a_tasks_rows_do_not_depend_on_what_its_worker_ran_before(
     # run was interrupted; the rows must not (serial = processes = Dask = resumed).
     spec = _spec(block=2)
     pool = spec_pool(spec)
-    tasks = list(sweep_tasks(spec, pool))
+    tasks = list(sweep_tasks(spec, pool, designs_per_task=2))
+    assert len(tasks) == 8  # 2 objects × 2 blocks × 2 groups of the 4 designs
 
     def rows_in(order: list[int]) -> dict[int, list[tuple[Any, ...]]]:
         monkeypatch.setattr(sweep_module, "_CACHE", threading.local())  # a fresh worker
         return {i: _as_stored(evaluate_task(tasks[i])) for i in order}
 
     forward = rows_in(list(range(len(tasks))))
-    for order in (list(reversed(range(len(tasks)))), [5, 12, 0, *range(len(tasks))]):
+    for order in (list(reversed(range(len(tasks)))), [5, 7, 0, *range(len(tasks))]):
         other = rows_in(list(dict.fromkeys(order)))
         assert [i for i in forward if other[i] != forward[i]] == [], order
 

@@ -211,12 +211,12 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
 
         def objective(designs: np.ndarray) -> np.ndarray:
             stable = np.zeros((len(designs), len(pool.objects)))
-            tasks = [SweepTask(spec, counter[0] + i, tuple(float(v) for v in d), obj,
+            tasks = [SweepTask(spec, (counter[0] + i,), (tuple(float(v) for v in d),), obj,
                                tuple(range(len(pool.approaches[obj]))))
                      for i, d in enumerate(designs) for obj in range(len(pool.objects))]
             for task, rows in stream_results(executor, evaluate_task, tasks,
                                              max_in_flight=4 * executor_slots(executor)):
-                stable[task.design - counter[0], task.obj] = sum(
+                stable[task.designs[0] - counter[0], task.obj] = sum(
                     row_is_stable(r, spec) for r in rows)
             counter[0] += len(designs)
             counts = np.array([len(a) for a in pool.approaches], dtype=float)

@@ -211,7 +211,8 @@ def stream_results(executor: Executor, fn: Callable[[T], R], tasks: Iterable[T],
 
     At most ``max_in_flight`` tasks are submitted and not yet yielded at any time, and ``tasks``
     is consumed lazily, so memory stays flat for any number of tasks. With
-    :class:`SerialExecutor` the order is the task order.
+    :class:`SerialExecutor` the order is the task order and each result is yielded as soon as
+    its task ends (one in flight: running ahead would only delay the results).
 
     Parameters
     ----------
@@ -229,6 +230,8 @@ def stream_results(executor: Executor, fn: Callable[[T], R], tasks: Iterable[T],
     """
     if isinstance(max_in_flight, bool) or not isinstance(max_in_flight, int) or max_in_flight < 1:
         raise InputError(f"max_in_flight must be an integer ≥ 1, got {max_in_flight!r}")
+    if isinstance(executor, SerialExecutor):
+        max_in_flight = 1
     return _stream(executor, fn, iter(tasks), max_in_flight)
 
 

@@ -15,9 +15,10 @@ design, divided by that object's largest count over the designs (so each object'
 0–1); the average over objects is the overall score, and the optimum is its maximiser (the first
 in grid order on ties).
 
-Work is split into tasks of one design × one object × a block of approaches; a task carries only
-the small :class:`SweepSpec` and indices, and workers rebuild hands, scenes and approaches from
-them (cached per process).
+Work is split into tasks of up to :data:`DESIGNS_PER_TASK` designs × one object × a block of
+approaches (the designs share the block's first touches); a task carries only the small
+:class:`SweepSpec` and indices, and workers rebuild hands, scenes and approaches from them
+(cached per process).
 """
 
 from __future__ import annotations
@@ -59,9 +60,9 @@ from underact.model.pose import Pose
 from underact.model.scene import Scene
 from underact.typed import FloatArray
 
-__all__ = ["ApproachPool", "GridAxis", "ObjectSpec", "SweepSpec", "SweepTask", "approach_pool",
-           "design_grid", "evaluate_task", "parse_grid", "result_columns", "row_grasp_id",
-           "row_grasps", "row_is_stable", "sweep_tasks"]
+__all__ = ["DESIGNS_PER_TASK", "ApproachPool", "GridAxis", "ObjectSpec", "SweepSpec", "SweepTask",
+           "approach_pool", "design_grid", "evaluate_task", "parse_grid", "result_columns",
+           "row_grasp_id", "row_grasps", "row_is_stable", "sweep_tasks"]
 
 _CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
 _MAX_AXIS_VALUES = 10_000  # per grid axis: a mistyped step must not exhaust memory
@@ -332,44 +333,61 @@ def result_columns(spec: SweepSpec) -> tuple[tuple[str, str], ...]:
 
 @dataclass(frozen=True, slots=True)
 class SweepTask:
-    """One design × one object × a block of that object's approaches (indices in the object).
+    """Some designs × one object × a block of that object's approaches (indices in the object).
 
-    ``design`` is the row key; ``values`` the design's parameter values (grid-axis order).
+    ``designs`` are the row keys; ``values`` each design's parameter values (grid-axis order).
     """
 
     spec: SweepSpec
-    design: int
-    values: tuple[float, ...]
+    designs: tuple[int, ...]
+    values: tuple[tuple[float, ...], ...]
     obj: int
     approaches: tuple[int, ...]
 
     def __repr__(self) -> str:
         span = f"{self.approaches[0]}–{self.approaches[-1]}" if self.approaches else "none"
-        return (f"SweepTask(design={self.design} {self.values}, object={self.obj}, "
+        return (f"SweepTask(designs={list(self.designs)}, object={self.obj}, "
                 f"approaches {span})")
 
 
-def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *,
-                done: np.ndarray | None = None) -> Iterator[SweepTask]:
+DESIGNS_PER_TASK = 10
+"""Designs a sweep task runs on its block (they share the block's first touches)."""
+
+
+def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None = None,
+                designs_per_task: int = DESIGNS_PER_TASK) -> Iterator[SweepTask]:
     """The tasks still to run (``done``: (n_designs, n_grasps) bool of stored rows).
 
-    Tasks are the fixed blocks of ``spec.block`` consecutive approaches of one object, object-
-    major then design (a worker keeps one scene and its approaches hot). A block runs whole or
-    not at all — the analyses of a block are batched, so its composition is part of the result
-    (to the last bit) — and is skipped when every row of it is stored; a run writes each block in
-    one transaction, so a resumed run recomputes nothing that was stored.
+    Tasks are the fixed blocks of ``spec.block`` consecutive approaches of one object, each with
+    up to ``designs_per_task`` designs in grid order, object-major then block (a worker keeps one
+    scene hot, and a block's first touches, which every design shares, are computed once per
+    task rather than once per design on whichever worker gets it). A (design, block) runs whole
+    or not at all — the analyses of a design's block are batched, so its composition is part of
+    the result (to the last bit) — and is left out when every row of it is stored; a run writes
+    each task in one transaction, so a resumed run recomputes nothing that was stored. How
+    designs are grouped into tasks does not change any row (tested).
     """
+    if isinstance(designs_per_task, bool) or not isinstance(designs_per_task, int) \
+            or designs_per_task < 1:
+        raise InputError(f"designs_per_task must be an integer ≥ 1, got {designs_per_task!r}")
+    return _tasks(spec, pool, done, designs_per_task)
+
+
+def _tasks(spec: SweepSpec, pool: ApproachPool, done: np.ndarray | None,
+           designs_per_task: int) -> Iterator[SweepTask]:
     offsets = pool.offsets
     designs = spec.designs
     for obj in range(len(pool.objects)):
         count = len(pool.approaches[obj])
-        for design in range(len(designs)):
-            for first in range(0, count, spec.block):
-                last = min(first + spec.block, count)
-                start = offsets[obj]
-                if done is not None and done[design, start + first:start + last].all():
-                    continue
-                yield SweepTask(spec, design, tuple(float(v) for v in designs[design]), obj,
+        for first in range(0, count, spec.block):
+            last = min(first + spec.block, count)
+            start = offsets[obj]
+            pending = tuple(d for d in range(len(designs))
+                            if done is None or not done[d, start + first:start + last].all())
+            for head in range(0, len(pending), designs_per_task):
+                group = pending[head:head + designs_per_task]
+                yield SweepTask(spec, group,
+                                tuple(tuple(float(v) for v in designs[d]) for d in group), obj,
                                 tuple(range(first, last)))
 
 
@@ -444,21 +462,37 @@ def _evaluate(task: SweepTask) -> list[tuple[Any, ...]]:
     spec = task.spec
     cache = _cache(spec)
     scene, reach = _scene(cache, spec, task.obj)
-    mechanism = _mechanism(cache, spec, task.values)
     obj = cache.objects[task.obj]
-    offset = cache.pool.offsets[task.obj]
-    force = spec.closing_force()
     approaches = [cache.pool.approaches[task.obj][i] for i in task.approaches]
-    touches = [_first_touch(cache, scene, reach, mechanism, obj, (task.obj, i), approach,
+    if not task.designs:
+        return []
+    rest = _mechanism(cache, spec, task.values[0])  # first touches: every design's rest posture
+    touches = [_first_touch(cache, scene, reach, rest, obj, (task.obj, i), approach,
                             spec.closing.touch_distance)
                for i, approach in zip(task.approaches, approaches, strict=True)]
+    rows: list[tuple[Any, ...]] = []
+    for design, values in zip(task.designs, task.values, strict=True):
+        outcomes = _design_outcomes(spec, scene, _mechanism(cache, spec, values), obj, design,
+                                    approaches, touches)
+        offset = cache.pool.offsets[task.obj]
+        rows += [(design, offset + i, *values, obj.name, approach.id, *outcome)
+                 for i, approach, outcome in zip(task.approaches, approaches, outcomes,
+                                                 strict=True)]
+    return rows
+
+
+def _design_outcomes(spec: SweepSpec, scene: Scene, mechanism: TendonMechanism,
+                     obj: MeshObject, design: int, approaches: Sequence[Approach],
+                     touches: Sequence[Pose | None]) -> list[tuple[Any, ...]]:
+    """One design's row outcomes on a block: closings, then their analyses in one batch."""
+    force = spec.closing_force()
     outcomes: list[tuple[Any, ...]] = [("missed", 0, 0, 0, 0, 0.0, None, force, None)] * len(
         touches)
     traced, prepared = [], []
     for k, touch in enumerate(touches):
         if touch is None:
             continue
-        grasp_id = row_grasp_id(obj, approaches[k], task.design)
+        grasp_id = row_grasp_id(obj, approaches[k], design)
         try:  # an input the analysis refuses (e.g. a degenerate contact) fails this row only
             trace = trace_closing(scene, touch, mechanism, force=force, settings=spec.closing)
             prepared.append(row_grasps(trace, mechanism, obj, grasp_id))
@@ -471,8 +505,7 @@ def _evaluate(task: SweepTask) -> list[tuple[Any, ...]]:
                                 settings=spec.closing)
     for (k, _), closing in zip(traced, closings, strict=True):
         outcomes[k] = _outcome(closing, force)
-    return [(task.design, offset + i, *task.values, obj.name, approach.id, *outcome)
-            for i, approach, outcome in zip(task.approaches, approaches, outcomes, strict=True)]
+    return outcomes
 
 
 def row_grasp_id(obj: MeshObject, approach: Approach, design: int) -> str:

@@ -21,6 +21,7 @@ import numpy as np
 from underact.design.executors import stream_results
 from underact.design.store import Column, SweepStore, inputs_hash
 from underact.design.sweep import (
+    DESIGNS_PER_TASK,
     ApproachPool,
     SweepSpec,
     SweepTask,
@@ -123,8 +124,8 @@ def open_sweep_store(spec: SweepSpec, path: Path, *, resume: bool) -> SweepStore
 def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
               pool: ApproachPool | None = None, max_in_flight: int = 8,
               progress: Callable[[int, int], None] | None = None,
-              evaluate: Callable[[SweepTask], list[tuple[Any, ...]]] = evaluate_task
-              ) -> SweepRun:
+              evaluate: Callable[[SweepTask], list[tuple[Any, ...]]] = evaluate_task,
+              designs_per_task: int = DESIGNS_PER_TASK) -> SweepRun:
     """Compute every evaluation of ``spec`` not yet in ``store`` (module docstring).
 
     Parameters
@@ -140,6 +141,9 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     evaluate
         The task function (a picklable module-level function; the default closes and
         analyses; benchmarks substitute a stub to measure the driver alone).
+    designs_per_task
+        ≥ 1: designs per task (:func:`~underact.design.sweep.sweep_tasks`); the rows do not
+        depend on it.
     """
     start = time.perf_counter()
     pool = pool or spec_pool(spec)
@@ -150,7 +154,7 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     if progress is not None:
         progress(finished, total)
     computed = 0
-    tasks = sweep_tasks(spec, pool, done=done)
+    tasks = sweep_tasks(spec, pool, done=done, designs_per_task=designs_per_task)
     del done
     for _, rows in stream_results(executor, evaluate, tasks, max_in_flight=max_in_flight):
         store.write(rows)

@@ -52,14 +52,15 @@ BACKENDS: dict[str, tuple[str, str, str]] = {
 
 def available_backends() -> list[str]:
     """Names of the backends whose solver package imports."""
-    found = []
-    for name, (_, needed, _) in BACKENDS.items():
-        try:
-            importlib.import_module(needed)
-        except ImportError:
-            continue
-        found.append(name)
-    return found
+    return [name for name, (_, needed, _) in BACKENDS.items() if _imports(needed)]
+
+
+def _imports(module: str) -> bool:
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        return False
+    return True
 
 
 DEFAULT_BACKEND = "auto"
@@ -69,7 +70,8 @@ def resolve_backend_name(name: str) -> str:
     """``"auto"`` → ``"active-set"`` when numba imports, else ``"nnls"``; other names as given."""
     if name != "auto":
         return name
-    return "active-set" if "active-set" in available_backends() else "nnls"
+    return "active-set" if _imports(BACKENDS["active-set"][1]) else "nnls"  # not the others:
+    # a package that is not installed is searched for on disk at every attempt
 
 
 def make_backend(name: str, *, tolerances: Tolerances = DEFAULT_TOLERANCES) -> QPBackend:
