@@ -21,7 +21,7 @@ are printed.
 The 1 → 2 scaling is printed next to this machine's own ceiling, measured alike (one fresh
 process, then two at once, throughput ratio) on two reference loads: a pure-Python loop that
 stays in registers and L1, and a pointer chase over 16 MiB (beyond one core's L2, within the
-shared L3). On a shared VM neither need reach ×2; the sweep's scaling is bounded by them.
+shared L3). On a shared VM neither need reach ×2: compare the sweep's scaling with them.
 
     .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches × 5 objects
     .venv/bin/python bench/sweep.py --repeat 3       # 3 rounds of fresh runs; medians

@@ -441,8 +441,8 @@ def _collector_paused() -> Iterator[None]:
 
     A task allocates many short-lived objects; each full collection would walk the worker's
     long-lived caches (scenes, hands, first touches), which cost about 5 % of a task. Reference
-    counting still frees everything at once; cycles wait for the next collection after the
-    last running task ends.
+    counting still frees each object that is not in a cycle as soon as it is unused; cycles
+    wait for the next collection after the last running task ends.
     """
     with _CollectorPause.lock:
         if _CollectorPause.running == 0:
@@ -470,11 +470,11 @@ def _evaluate(task: SweepTask) -> list[tuple[Any, ...]]:
     touches = [_first_touch(cache, scene, reach, rest, obj, (task.obj, i), approach,
                             spec.closing.touch_distance)
                for i, approach in zip(task.approaches, approaches, strict=True)]
+    offset = cache.pool.offsets[task.obj]
     rows: list[tuple[Any, ...]] = []
     for design, values in zip(task.designs, task.values, strict=True):
         outcomes = _design_outcomes(spec, scene, _mechanism(cache, spec, values), obj, design,
                                     approaches, touches)
-        offset = cache.pool.offsets[task.obj]
         rows += [(design, offset + i, *values, obj.name, approach.id, *outcome)
                  for i, approach, outcome in zip(task.approaches, approaches, outcomes,
                                                  strict=True)]

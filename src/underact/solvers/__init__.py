@@ -70,8 +70,8 @@ def resolve_backend_name(name: str) -> str:
     """``"auto"`` → ``"active-set"`` when numba imports, else ``"nnls"``; other names as given."""
     if name != "auto":
         return name
-    return "active-set" if _imports(BACKENDS["active-set"][1]) else "nnls"  # not the others:
-    # a package that is not installed is searched for on disk at every attempt
+    # numba alone: an optional package that is not installed is looked for on disk every time
+    return "active-set" if _imports(BACKENDS["active-set"][1]) else "nnls"
 
 
 def make_backend(name: str, *, tolerances: Tolerances = DEFAULT_TOLERANCES) -> QPBackend:
