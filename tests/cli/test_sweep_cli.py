@@ -317,3 +317,17 @@ def test_search_writes_a_history_within_budget_and_a_best_design_in_bounds(
     assert result["best_value"] == max(values)
     for value in values:  # the stable fraction of 4 approaches on one object
         assert 0 <= value <= 1 and (4 * value) == round(4 * value)
+
+
+def test_designs_per_task_changes_the_tasks_not_the_rows(tmp_path: Path,
+                                                         small_reference: Path) -> None:
+    import inspect
+
+    from underact.cli.sweep_cmd import sweep
+    from underact.design.sweep import DESIGNS_PER_TASK
+
+    out = _sweep(tmp_path / "one", *SMALL, "--designs-per-task", "1")
+    assert _rows(out) == _rows(small_reference)
+    assert inspect.signature(sweep).parameters["designs_per_task"].default == DESIGNS_PER_TASK
+    result = _invoke("sweep", "sdm", "--out", tmp_path / "bad", *SMALL, "--designs-per-task", "0")
+    assert result.exit_code != 0 and "designs-per-task" in result.output

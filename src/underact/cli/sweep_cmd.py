@@ -74,6 +74,10 @@ def sweep(
                                          "(its inputs must match).")] = False,
     parquet: Annotated[bool, typer.Option("--parquet", help="Also export results.parquet "
                                           "(needs pyarrow).")] = False,
+    designs_per_task: Annotated[int, typer.Option(
+        min=1, help="Designs per task on each block of 50 approaches (they share its first "
+                    "touches); fewer gives more, smaller tasks for many workers. The results "
+                    "do not depend on it.")] = 10,
 ) -> None:
     """Grid search over design parameters, closing and analysing every approach (§4.1)."""
     def run() -> int:
@@ -83,7 +87,7 @@ def sweep(
                           approaches=approaches, force=force)
         return run_sweep_command(spec, SweepOptions(
             out=out, workers=workers, scheduler=scheduler, local_cluster=local_cluster,
-            resume=resume, parquet=parquet))
+            resume=resume, parquet=parquet, designs_per_task=designs_per_task))
 
     guard(run)
 

@@ -15,7 +15,14 @@ from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.common import console, eta_progress, make_folder
-from underact.design.sweep import GridAxis, ObjectSpec, SweepSpec, SweepTask, parse_grid
+from underact.design.sweep import (
+    DESIGNS_PER_TASK,
+    GridAxis,
+    ObjectSpec,
+    SweepSpec,
+    SweepTask,
+    parse_grid,
+)
 from underact.design.sweep_run import SweepScores
 from underact.exceptions import InputError
 from underact.model.objects import get_object
@@ -33,6 +40,7 @@ class SweepOptions:
     local_cluster: bool
     resume: bool
     parquet: bool
+    designs_per_task: int = DESIGNS_PER_TASK
 
 
 def _approaches(value: str, objects: str | None) -> tuple[tuple[ObjectSpec, ...] | None, int, int]:
@@ -110,7 +118,8 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
         job = bar.add_task("closing + analysis", total=total)
         run = run_sweep(spec, store, executor=executor, pool=pool,
                         max_in_flight=4 * executor_slots(executor),
-                        progress=lambda done, _: bar.update(job, completed=done))
+                        progress=lambda done, _: bar.update(job, completed=done),
+                        designs_per_task=options.designs_per_task)
         scores = score_sweep(spec, store, pool)
         rows = store.export_csv(out / "results.csv")
         if options.parquet:
