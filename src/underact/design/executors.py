@@ -21,6 +21,7 @@ this with a real scheduler). A task that kills several workers in turn fails wit
 from __future__ import annotations
 
 import queue
+import time
 from collections.abc import Callable, Generator, Iterable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import contextmanager
@@ -140,8 +141,12 @@ def _abort_pool(pool: ProcessPoolExecutor) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
+    deadline = time.monotonic() + _CLOSE_TIMEOUT
     for process in processes:
-        process.join(timeout=_CLOSE_TIMEOUT)
+        process.join(timeout=max(0.0, deadline - time.monotonic()))
+        while process.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.01)  # the pool's manager thread may have reaped it first: let it
+            # record the exit status (until then the process only looks alive)
 
 
 @contextmanager
