@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -20,6 +20,7 @@ from rich.progress import (
 from underact.exceptions import InputError, UnderactError
 
 EXIT_ERROR, EXIT_NOT_STABLE = 1, 3
+HandArgument = Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")]
 STATE: dict[str, bool] = {"debug": False}
 
 

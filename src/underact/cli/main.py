@@ -15,7 +15,15 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from underact.cli.common import EXIT_ERROR, EXIT_NOT_STABLE, STATE, console, guard, make_folder
+from underact.cli.common import (
+    EXIT_ERROR,
+    EXIT_NOT_STABLE,
+    STATE,
+    HandArgument,
+    console,
+    guard,
+    make_folder,
+)
 
 app = typer.Typer(
     name="underact",
@@ -86,7 +94,7 @@ _ANALYZE_EPILOG = (
 
 @app.command(epilog=_ANALYZE_EPILOG)
 def analyze(
-    hand_file: Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")],
+    hand_file: HandArgument,
     grasps_file: Annotated[Path, typer.Argument(metavar="GRASPS.json",
                                                 help="Grasp file (docs/grasp-file.md).")],
     tendon_force: TendonForce = None,
@@ -152,7 +160,7 @@ def demo(
 
 @app.command()
 def hand(
-    hand_file: Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")],
+    hand_file: HandArgument,
 ) -> None:
     """Show what underact reads from a hand: joints, springs, limits, tendons, actuators."""
     def run() -> int:

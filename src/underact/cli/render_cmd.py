@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.console import Console
 
-from underact.cli.common import EXIT_ERROR, guard
+from underact.cli.common import EXIT_ERROR, HandArgument, guard
 from underact.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -46,7 +46,7 @@ BoundsOption = Annotated[list[str] | None, typer.Option(
 
 
 def render(
-    hand_file: Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")],
+    hand_file: HandArgument,
     grasps_file: Annotated[Path, typer.Argument(metavar="GRASPS.json",
                                                 help="Grasp or pool file (docs/grasp-file.md).")],
     grasp: Annotated[str, typer.Option("--grasp", metavar="ID", help="Id of the grasp to draw.")],

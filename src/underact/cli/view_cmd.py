@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.console import Console
 
-from underact.cli.common import guard
+from underact.cli.common import HandArgument, guard
 from underact.cli.render_cmd import BoundsOption, TendonForce, TotalOption
 
 if TYPE_CHECKING:
@@ -34,7 +34,7 @@ EPILOG = (
 
 
 def view(
-    hand_file: Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")],
+    hand_file: HandArgument,
     grasps_file: Annotated[Path, typer.Argument(metavar="GRASPS.json",
                                                 help="Grasp or pool file (docs/grasp-file.md).")],
     tendon_force: TendonForce = None,
