@@ -186,6 +186,26 @@ def test_tasks_are_the_fixed_blocks_not_all_stored_object_major() -> None:
     for bad in (0, -1, 1.5, True):
         with pytest.raises(InputError, match="designs_per_task"):
             sweep_tasks(spec, pool, designs_per_task=bad)  # type: ignore[arg-type]
+        with pytest.raises(InputError, match="slots"):
+            sweep_tasks(spec, pool, slots=bad)  # type: ignore[arg-type]
+
+
+def test_the_tail_is_cut_finer_for_several_workers() -> None:
+    spec = _spec(objects=("glass", "mug"), approaches=3, block=2)
+    pool = spec_pool(spec)
+    done = np.zeros((len(spec.designs), pool.size), dtype=bool)
+    done[1, [0, 1]] = True
+    done[3, :] = True  # pending designs per (object, block): [0, 2], [0, 1, 2] three times
+    one_slot = list(sweep_tasks(spec, pool, done=done, slots=1))
+    assert [len(t.designs) for t in one_slot] == [2, 3, 3, 3]
+    two_slots = list(sweep_tasks(spec, pool, done=done, slots=2))
+    # 11 pairs left; each task takes ≤ ceil(left / 4) within its block: 3 (block of 2 → 2),
+    # ceil(9/4) = 3, ceil(6/4) = 2, ceil(4/4) = 1, then ones
+    assert [len(t.designs) for t in two_slots] == [2, 3, 2, 1, 1, 1, 1]
+    assert [(t.obj, t.approaches, d) for t in two_slots for d in t.designs] == [
+        (t.obj, t.approaches, d) for t in one_slot for d in t.designs]
+    many = list(sweep_tasks(spec, pool, done=done, designs_per_task=1, slots=64))
+    assert [len(t.designs) for t in many] == [1] * 11
 
 
 def test_rows_do_not_depend_on_how_designs_are_grouped_into_tasks() -> None:

@@ -355,7 +355,7 @@ DESIGNS_PER_TASK = 10
 
 
 def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None = None,
-                designs_per_task: int = DESIGNS_PER_TASK) -> Iterator[SweepTask]:
+                designs_per_task: int = DESIGNS_PER_TASK, slots: int = 1) -> Iterator[SweepTask]:
     """The tasks still to run (``done``: (n_designs, n_grasps) bool of stored rows).
 
     Tasks are the fixed blocks of ``spec.block`` consecutive approaches of one object, each with
@@ -366,29 +366,47 @@ def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None 
     the result (to the last bit) — and is left out when every row of it is stored; a run writes
     each task in one transaction, so a resumed run recomputes nothing that was stored. How
     designs are grouped into tasks does not change any row (tested).
+
+    ``slots`` is how many tasks run at once (:func:`~underact.design.executors.executor_slots`).
+    With more than one, the tail of the sweep is cut finer, as in guided self-scheduling: a task
+    takes at most ``ceil(remaining / (2 · slots))`` of the (design, block) pairs not yet handed
+    out, so the last tasks hold one design each and the workers finish together instead of one
+    of them running a full task while the others wait.
     """
-    if isinstance(designs_per_task, bool) or not isinstance(designs_per_task, int) \
-            or designs_per_task < 1:
-        raise InputError(f"designs_per_task must be an integer ≥ 1, got {designs_per_task!r}")
-    return _tasks(spec, pool, done, designs_per_task)
+    for name, value in (("designs_per_task", designs_per_task), ("slots", slots)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InputError(f"{name} must be an integer ≥ 1, got {value!r}")
+    return _tasks(spec, pool, done, designs_per_task, slots)
 
 
 def _tasks(spec: SweepSpec, pool: ApproachPool, done: np.ndarray | None,
-           designs_per_task: int) -> Iterator[SweepTask]:
-    offsets = pool.offsets
+           designs_per_task: int, slots: int) -> Iterator[SweepTask]:
     designs = spec.designs
+    remaining = sum(len(pending) for *_, pending in _pending_blocks(spec, pool, done))
+    for obj, block, pending in _pending_blocks(spec, pool, done):
+        head = 0
+        while head < len(pending):
+            size = designs_per_task if slots == 1 else max(1, min(
+                designs_per_task, -(-remaining // (2 * slots))))
+            group = pending[head:head + size]
+            head += len(group)
+            remaining -= len(group)
+            yield SweepTask(spec, group, tuple(tuple(float(v) for v in designs[d]) for d in group),
+                            obj, block)
+
+
+def _pending_blocks(spec: SweepSpec, pool: ApproachPool, done: np.ndarray | None,
+                    ) -> Iterator[tuple[int, tuple[int, ...], tuple[int, ...]]]:
+    """(object, block's approach indices, designs with a row of it not stored), in task order."""
     for obj in range(len(pool.objects)):
         count = len(pool.approaches[obj])
+        start = pool.offsets[obj]
         for first in range(0, count, spec.block):
             last = min(first + spec.block, count)
-            start = offsets[obj]
-            pending = tuple(d for d in range(len(designs))
+            pending = tuple(d for d in range(len(spec.designs))
                             if done is None or not done[d, start + first:start + last].all())
-            for head in range(0, len(pending), designs_per_task):
-                group = pending[head:head + designs_per_task]
-                yield SweepTask(spec, group,
-                                tuple(tuple(float(v) for v in designs[d]) for d in group), obj,
-                                tuple(range(first, last)))
+            if pending:
+                yield obj, tuple(range(first, last)), pending
 
 
 @dataclass

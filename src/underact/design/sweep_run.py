@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from underact.design.executors import stream_results
+from underact.design.executors import executor_slots, stream_results
 from underact.design.store import Column, SweepStore, inputs_hash
 from underact.design.sweep import (
     DESIGNS_PER_TASK,
@@ -131,7 +131,9 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     Parameters
     ----------
     executor
-        Runs the tasks (:func:`underact.design.executors.open_executor`).
+        Runs the tasks (:func:`underact.design.executors.open_executor`); with more than one
+        worker (:func:`~underact.design.executors.executor_slots`) the last tasks are cut finer,
+        so that the workers finish together.
     pool
         The approaches (default: :func:`approach_pool` of the spec's objects).
     max_in_flight
@@ -154,7 +156,8 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     if progress is not None:
         progress(finished, total)
     computed = 0
-    tasks = sweep_tasks(spec, pool, done=done, designs_per_task=designs_per_task)
+    tasks = sweep_tasks(spec, pool, done=done, designs_per_task=designs_per_task,
+                        slots=executor_slots(executor))
     del done
     for _, rows in stream_results(executor, evaluate, tasks, max_in_flight=max_in_flight):
         store.write(rows)
