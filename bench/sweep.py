@@ -21,7 +21,12 @@ are printed.
 The 1 → 2 scaling is printed next to this machine's own ceiling, measured alike (one fresh
 process, then two at once, throughput ratio) on two reference loads: a pure-Python loop that
 stays in registers and L1, and a pointer chase over 16 MiB (beyond one core's L2, within the
-shared L3). On a shared VM neither need reach ×2: compare the sweep's scaling with them.
+shared L3). On a shared VM neither need reach ×2: compare the sweep's scaling with them. Each
+round also runs the timed sweep's own tasks in two independent processes, one after another in
+each (no executor, no driver, warmed up alike), against one such process alone: the scaling
+this machine gives this very workload when nothing is shared. The 2-worker sweep's scaling over
+that is the share the executor (task shipping, result streaming, the driver's writes and the
+uneven tail) leaves of it.
 
     .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches × 5 objects
     .venv/bin/python bench/sweep.py --repeat 3       # 3 rounds of fresh runs; medians
@@ -44,13 +49,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+WARM_GRID = "torque_ratio=1.0,stiffness_ratio=1.0"  # the warm-up's one design
 PAPER_RATE = 20_000 / (15 * 60)  # evaluations per second in the paper (one object, 15 min)
 CHASE_BYTES = 16 * 2**20  # working set of the memory-bound reference load
 REFERENCES = {"compute": "pure-Python loop", "memory": "16 MiB pointer chase"}
 
 
-def _reference(kind: str) -> float:
+def _reference(kind: str, designs: int, approaches: int) -> float:
     """Seconds one reference load takes in this process (after its set-up)."""
+    if kind == "sweep":
+        return _serial_tasks(designs, approaches)
     if kind == "compute":
         start = time.perf_counter()
         total = 0
@@ -77,9 +85,29 @@ def _reference(kind: str) -> float:
     return time.perf_counter() - start
 
 
-def _ceiling(kind: str, repeat: int) -> tuple[float, list[float]]:
+def _serial_tasks(designs: int, approaches: int) -> float:
+    """Seconds the timed sweep's tasks take run one after another here, warmed up alike."""
+    from underact.design.sweep import evaluate_task, sweep_tasks
+    from underact.design.sweep_builtin import builtin_sweep
+    from underact.design.sweep_run import spec_pool
+
+    spec = builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches)
+    pool = spec_pool(spec)
+    warm_spec = builtin_sweep("sdm", grid=WARM_GRID, approaches_per_object=approaches)
+    for task in sweep_tasks(warm_spec, pool):
+        if task.approaches[0] == 0:
+            evaluate_task(task)
+    start = time.perf_counter()
+    for task in sweep_tasks(spec, pool):
+        evaluate_task(task)
+    return time.perf_counter() - start
+
+
+def _ceiling(kind: str, repeat: int, designs: int, approaches: int,
+             ) -> tuple[float, list[float]]:
     """Median (and all) 1 → 2 process throughput ratios of a reference load, fresh processes."""
-    command = [sys.executable, __file__, "--reference", kind]
+    command = [sys.executable, __file__, "--reference", kind, "--designs", str(designs),
+               "--approaches", str(approaches)]
 
     def timed(count: int) -> list[float]:
         processes = [subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
@@ -110,8 +138,7 @@ def _measure(workers: str, designs: int, approaches: int, folder: Path) -> dict[
     from underact.design.sweep_builtin import builtin_sweep
     from underact.design.sweep_run import open_sweep_store, run_sweep, spec_pool
 
-    warm_spec = builtin_sweep("sdm", grid="torque_ratio=1.0,stiffness_ratio=1.0",
-                              approaches_per_object=approaches)
+    warm_spec = builtin_sweep("sdm", grid=WARM_GRID, approaches_per_object=approaches)
     spec = builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches)
     pool = spec_pool(spec)
     # the warm-up runs the first block of each object only (the workers index the full pool)
@@ -154,7 +181,7 @@ def _stub_rows(task: object) -> list[tuple[object, ...]]:
             for i in task.approaches]
 
 
-_POOL: list[object] = []
+_POOL: list[Any] = []  # the memory run's ApproachPool (read by _stub_rows in this process)
 
 
 def _memory(evaluations: int, folder: Path) -> None:
@@ -194,7 +221,7 @@ def main() -> None:
                         help="fresh-process runs per configuration; the median is reported "
                              "(the machine is shared: use 3 or more for numbers you quote)")
     parser.add_argument("--one", help=argparse.SUPPRESS)  # run one configuration, print JSON
-    parser.add_argument("--reference", choices=sorted(REFERENCES),
+    parser.add_argument("--reference", choices=[*sorted(REFERENCES), "sweep"],
                         help=argparse.SUPPRESS)  # time one reference load, print seconds
     parser.add_argument("--ceiling-only", action="store_true",
                         help="only measure the machine's 1 → 2 process scaling ceiling")
@@ -216,16 +243,16 @@ def main() -> None:
             print(json.dumps(_measure(args.one, args.designs, args.approaches, Path(folder))))
         return
     if args.reference:
-        print(_reference(args.reference))
+        print(_reference(args.reference, args.designs, args.approaches))
         return
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}")
-    ceilings = {} if args.no_ceiling else _print_ceilings(args.repeat)
+    print(f"SDM study subset: {args.designs} designs × {args.approaches} approaches × 5 objects")
+    ceilings = {} if args.no_ceiling else _print_ceilings(args.repeat, args.designs,
+                                                           args.approaches)
     if args.ceiling_only:
         return
-    print(f"SDM study subset: {args.designs} designs × {args.approaches} approaches × 5 objects")
-    rounds = [{workers: _fresh_process(workers, args.designs, args.approaches)
-               for workers in args.workers} for _ in range(max(1, args.repeat))]
+    rounds = [_round(args) for _ in range(max(1, args.repeat))]
     results = {}
     for workers in args.workers:
         runs = sorted((r[workers] for r in rounds), key=lambda r: r["rate"])
@@ -247,6 +274,7 @@ def main() -> None:
                 print(f"scaling 1 → {workers} worker processes: ×{ratios[len(ratios) // 2]:.2f}"
                       + (f" (median of the rounds' ratios: "
                          f"{', '.join(f'{x:.2f}' for x in ratios)})" if len(ratios) > 1 else ""))
+        _print_independent(rounds, results)
     print("targets (issue 5): ≥ 2 000 evaluations/s on 2 cores (≥ 100× the paper), "
           "≥ 1.8× from one to two workers")
     if args.json:
@@ -254,11 +282,35 @@ def main() -> None:
                              + "\n")
 
 
-def _print_ceilings(repeat: int) -> dict[str, list[float]]:
+def _round(args: argparse.Namespace) -> dict[str, Any]:
+    """One run of every configuration, then (unless --no-ceiling) the same tasks run by two
+    independent serial processes, so that all of them meet the same spell of the machine."""
+    row: dict[str, Any] = {workers: _fresh_process(workers, args.designs, args.approaches)
+                           for workers in args.workers}
+    if not args.no_ceiling:
+        row["independent"] = _ceiling("sweep", 1, args.designs, args.approaches)[0]
+    return row
+
+
+def _print_independent(rounds: list[dict[str, Any]], results: dict[str, Any]) -> None:
+    """The 1 → 2 scaling of two independent serial copies, and the executor's share of it."""
+    if "independent" not in rounds[0] or "2" not in results:
+        return
+    alone = sorted(r["independent"] for r in rounds)
+    share = sorted(r["2"]["rate"] / r["1"]["rate"] / r["independent"] for r in rounds)
+    results["independent"] = {"scaling": alone, "share": share}
+    print(f"two independent serial processes running the same tasks (no executor, no driver): "
+          f"×{alone[len(alone) // 2]:.2f}; the 2-worker sweep reaches "
+          f"{100 * share[len(share) // 2]:.0f} % of that"
+          + (f" (medians of the rounds: {', '.join(f'{x:.2f}' for x in alone)}; "
+             f"{', '.join(f'{100 * x:.0f} %' for x in share)})" if len(rounds) > 1 else ""))
+
+
+def _print_ceilings(repeat: int, designs: int, approaches: int) -> dict[str, list[float]]:
     """Measure and print the machine's 1 → 2 process ceiling for each reference load."""
     ceilings = {}
     for kind, label in REFERENCES.items():
-        median, ratios = _ceiling(kind, repeat)
+        median, ratios = _ceiling(kind, repeat, designs, approaches)
         ceilings[kind] = ratios
         print(f"machine ceiling 1 → 2 processes, {label}: ×{median:.2f}"
               + (f" (median of {', '.join(f'{r:.2f}' for r in ratios)})" if repeat > 1 else ""))
