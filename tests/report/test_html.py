@@ -83,11 +83,13 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 class _Page(HTMLParser):
-    """Every src/href, every element id, and each table's body rows as cell texts."""
+    """Every src/href, every element id, each image's src by its alt text, and each table's body
+    rows as cell texts."""
 
     def __init__(self) -> None:
         super().__init__()
         self.links: list[str] = []
+        self.images: dict[str, str] = {}
         self.ids: set[str] = set()
         self.tags: set[str] = set()
         self.tables: dict[str, list[list[str]]] = {}
@@ -102,6 +104,8 @@ class _Page(HTMLParser):
         self.links += [v for k, v in attrs if k in ("src", "href") and v is not None]
         if values.get("id"):
             self.ids.add(str(values["id"]))
+        if tag == "img" and values.get("alt") and values.get("src"):
+            self.images[str(values["alt"])] = str(values["src"])
         if tag == "table":
             self._table = values.get("id") or f"table{len(self.tables)}"
             self.tables[self._table], self.headers[self._table] = [], []
@@ -341,8 +345,10 @@ def test_the_gallery_hook_pictures_are_copied_into_the_report(
     monkeypatch.setattr(report_html, "grasp_image_paths", pictures)
     result = build_report(runs["sweep"], tmp_path / "out")
     page = _parse(result.index)
-    assert len(calls) == 1 and len(calls[0]) == sum(
+    gallery = [key for key in calls[0] if not key.startswith("closing of ")]
+    assert len(calls) == 1 and len(gallery) == sum(
         len(page.tables[t]) for t in ("best-grasps", "worst-grasps"))
+    assert 1 <= len(calls[0]) - len(gallery) <= 2  # the closings of a best and a worst grasp
     assert result.images[-2:] == ("images/grasps/000.png", "images/grasps/001.png")
     for name in result.images[-2:]:
         assert (result.out / name).read_bytes() == picture.read_bytes() and name in page.links
@@ -400,13 +406,45 @@ def test_gallery_pictures_of_a_sweep_and_of_a_pool(runs: dict[str, Path],
     for kind in ("sweep", "optimize-gripper"):
         result = build_report(runs[kind], tmp_path / kind)
         page = _parse(result.index)
-        pictures = [name for name in result.images if name.startswith("images/grasps/")]
+        closings = {page.images[k] for k in page.images if k.startswith("closing of ")}
+        pictures = [name for name in result.images
+                    if name.startswith("images/grasps/") and name not in closings]
         rows = sum(len(page.tables[t]) for t in ("best-grasps", "worst-grasps"))
         assert 0 < len(pictures) <= rows
         for name in pictures:
             assert name in page.links
             with Image.open(result.out / name) as image:
                 assert image.size == PICTURE_SIZE
+
+
+def test_a_sweep_report_shows_the_closing_of_a_best_and_a_worst_grasp(
+        runs: dict[str, Path], tmp_path: Path) -> None:
+    from underact.design.sweep_replay import replay, spec_from_run
+
+    run = runs["sweep"]
+    result = build_report(run, tmp_path / "out")
+    page = _parse(result.index)
+    optimum = json.loads((run / "summary.json").read_text())["scores"]["optimum"]["index"]
+    rows = {int(r["grasp"]): r for r in _csv(run / "results.csv") if int(r["design"]) == optimum}
+    shown = [(int(d), int(g), page.images[k]) for k in page.images
+             for d, g in re.findall(r"^closing of design (\d+), grasp (\d+)$", k)]
+    assert "Closing sequences" in result.sections and len(shown) == 2
+    assert {d for d, _, _ in shown} == {optimum}
+    best, worst = rows[shown[0][1]], rows[shown[1][1]]
+    stable_events = [int(r["events"]) for r in rows.values() if r["stable_throughout"] == "1"]
+    assert best["stable_throughout"] == "1" and int(best["events"]) == max(stable_events)
+    assert int(worst["events"]) > 0 and worst["verdict"] != "error"
+    if any(r["stable_throughout"] == "0" and int(r["events"]) > 0 for r in rows.values()):
+        assert worst["stable_throughout"] == "0"
+    spec = spec_from_run(run)
+    for design, grasp, image_path in shown:
+        closing = replay(spec, design, grasp).closing
+        assert closing is not None
+        panels = len(closing.trace.events) + 1  # one per contact event, then the final posture
+        columns = min(panels, 5)
+        with Image.open(result.out / image_path) as image:
+            assert image.size == (320 * columns, 320 * math.ceil(panels / columns))
+            assert len(image.convert("L").getcolors(256) or ()) > 10  # drawn, not blank
 
 
 def test_pictures_that_cannot_be_drawn_are_explained(runs: dict[str, Path], tmp_path: Path,

@@ -19,32 +19,42 @@ if TYPE_CHECKING:
 __all__ = ["PICTURE_SIZE", "pool_pictures", "sweep_pictures"]
 
 PICTURE_SIZE = (640, 480)
-_SWEEP_KEY = re.compile(r"^design (\d+), grasp (\d+)$")
+_SWEEP_KEY = re.compile(r"^(closing of )?design (\d+), grasp (\d+)$")
 
 
 def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> dict[str, Path]:
     """Re-run each gallery row of a sweep and draw its final grasp with forces.
+
+    A ``closing of design D, grasp G`` key gets that row's closing snapshots instead
+    (:func:`~underact.report.render.plot_closing_snapshots`). Each row is re-run once.
 
     Raises
     ------
     InputError
         The sweep's hand or objects cannot be found, or changed since the sweep.
     """
-    from underact.design.sweep_replay import replay, spec_from_run
-    from underact.report.render import render_grasp
+    from underact.design.sweep_replay import Replay, replay, spec_from_run
+    from underact.report.render import plot_closing_snapshots, render_grasp
 
     spec = spec_from_run(run)
     pictures: dict[str, Path] = {}
+    replays: dict[tuple[int, int], Replay] = {}
     for number, entry in enumerate(grasps):
         match = _SWEEP_KEY.match(entry.key)
         if match is None:
             continue
-        again = replay(spec, int(match.group(1)), int(match.group(2)))
-        if again.grasp is None or again.closing is None or again.closing.final is None:
-            continue  # touched nothing at the end: nothing to draw
+        row = int(match.group(2)), int(match.group(3))
+        again = replays[row] = replays.get(row) or replay(spec, *row)
         path = scratch / f"sweep_{number:03d}.png"
-        render_grasp(again.hand, again.grasp, path, result=again.closing.final,
-                     size=PICTURE_SIZE, object_parts=again.obj.collision_parts())
+        if match.group(1) and again.closing is not None:
+            plot_closing_snapshots(again.hand, again.obj.collision_parts(), again.closing.trace,
+                                   path, title=f"{entry.object}, approach {entry.approach}")
+        elif match.group(1) or again.grasp is None or again.closing is None \
+                or again.closing.final is None:
+            continue  # touched nothing (at the end): nothing to draw
+        else:
+            render_grasp(again.hand, again.grasp, path, result=again.closing.final,
+                         size=PICTURE_SIZE, object_parts=again.obj.collision_parts())
         pictures[entry.key] = path
     return pictures
 

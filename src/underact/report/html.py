@@ -75,8 +75,9 @@ class GalleryGrasp:
     Attributes
     ----------
     key
-        Unique within the report: ``design D, grasp G`` (sweep rows of results.csv) or the
-        pool's grasp id (optimise runs).
+        Unique within the report: ``design D, grasp G`` (sweep rows of results.csv: the final
+        grasp), ``closing of design D, grasp G`` (that row's closing snapshots) or the pool's
+        grasp id (optimise runs).
     object
         Object name.
     approach
@@ -470,7 +471,7 @@ def _sweep_sections(run: Path) -> list[_Section]:
     return [_sweep_inputs(summary), _Section("Optimum (Fig. 3) and best designs", headline),
             _figure(run, "fig3.png", "Fig. 3", "Fig. 3 (fig3.png): stable grasps per design, "
                     "normalised per object, and their average; the optimum is marked."),
-            _Section("Per object", per_object), _sweep_gallery(run, int(optimum["index"]))]
+            _Section("Per object", per_object), *_sweep_gallery(run, int(optimum["index"]))]
 
 
 def _search_sections(run: Path) -> list[_Section]:
@@ -542,9 +543,10 @@ def _split_best_worst(items: Sequence[Any], key: Callable[[Any], Any]) -> tuple[
     return best, worst
 
 
-def _sweep_gallery(run: Path, optimum: int) -> _Section:
+def _sweep_gallery(run: Path, optimum: int) -> list[_Section]:
     if not (run / "results.csv").is_file():
-        return _Section("Best and worst grasps", _para("results.csv is not in the run folder."))
+        return [_Section("Best and worst grasps",
+                         _para("results.csv is not in the run folder."))]
     rows = [r for r in _read_csv(run / "results.csv") if int(r["design"]) == optimum]
     best, worst = _split_best_worst(rows, _outcome_key)
     columns = ("object", "approach", "verdict", "stable_throughout", "slipped", "events",
@@ -559,7 +561,43 @@ def _sweep_gallery(run: Path, optimum: int) -> _Section:
                   "(stable, unbalanced, slip, indeterminate, open/missed, error), then by the "
                   "largest residual wrench during the closing; worst first in the second "
                   "table. max_unbalanced and final_residual are residual wrench norms [N].")
-    return _gallery(groups, columns, intro)
+    return [_gallery(groups, columns, intro), _sweep_closings(rows)]
+
+
+def _events(row: Mapping[str, str]) -> int:
+    return int(row["events"] or 0)
+
+
+def _sweep_closings(rows: Sequence[Mapping[str, str]]) -> _Section:
+    """Closing snapshots of two of the optimum's grasps (``rows``: its results.csv rows).
+
+    The best: the stable-throughout grasp with the most contact events (the closing that shows
+    the most adaptation; ties go to the gallery's order), else the gallery's best. The worst:
+    the gallery's worst grasp whose closing had a contact event and no error.
+    """
+    ordered = sorted(rows, key=_outcome_key)
+    stable = [r for r in ordered if r["stable_throughout"] == "1"]
+    shown = [max(stable, key=_events)] if stable else ordered[:1]
+    touched = [r for r in ordered[::-1] if _events(r) > 0 and r["verdict"] != "error"
+               and r not in shown]
+    chosen = [("best", r) for r in shown] + [("worst", r) for r in touched[:1]]
+    grasps = tuple(GalleryGrasp(key=f"closing of design {r['design']}, grasp {r['grasp']}",
+                                object=r["object"], approach=r["approach"],
+                                group="best" if group == "best" else "worst")
+                   for group, r in chosen)
+    body = _para("The underactuated closing of one of the optimum design's best grasps (stable "
+                 "throughout, with the most contact events) and of its worst grasp that touched "
+                 "the object, re-run from the recorded inputs: one panel per "
+                 "contact event (a link stops where it touches; the links distal to it keep "
+                 "closing), then the posture at full force, with the contacts and their "
+                 "normals.")
+    for index, (group, row) in enumerate(chosen):
+        body += (f"<h3>{escape(group.capitalize())} grasp: {escape(row['object'])}, approach "
+                 f"{escape(row['approach'])} ({escape(row['verdict'])})</h3>\n"
+                 f"<p>{_picture_slot(index).text}</p>\n")
+    if not chosen:
+        body += _para("No approach of the optimum design touched the object.")
+    return _Section("Closing sequences", body, grasps=grasps)
 
 
 def _gallery(groups: Sequence[tuple[str, Sequence[tuple[str, Mapping[str, str]]]]],
