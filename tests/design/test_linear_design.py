@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from underact.analysis.pools import PoolSettings, generate_pool
-from underact.design.design_file import load_design
+from underact.design.design_file import DesignParameter, DesignSpace, load_design
 from underact.design.global_qp import solve_global_design
 from underact.design.linear_design import design_blocks, design_bounds, export_design
 from underact.exceptions import InputError
@@ -129,3 +129,26 @@ def test_design_names_must_exist_in_the_hand(setup, tmp_path: Path) -> None:  # 
                                    "terms = { arm1 = 1.0, k3 = -2.0 }"))
     with pytest.raises(InputError, match="mixes"):
         design_blocks(hand, grasps, load_design(path))
+
+
+def test_design_values_read_back_what_the_mjcf_was_built_with() -> None:
+    from underact.design.linear_design import design_values, design_variant
+    from underact.design.sweep_builtin import sdm_design_space
+    from underact.model.sdm_hand import sdm_hand_xml
+
+    space = sdm_design_space()
+    built = Hand.from_xml_string(sdm_hand_xml(torque_ratio=0.4, stiffness_ratio=0.3))
+    np.testing.assert_allclose(design_values(built, space), (0.4, 0.3), rtol=1e-12)
+    default = Hand.from_xml_string(sdm_hand_xml())  # torque ratio 0.6, stiffness ratio 0.5
+    varied = design_variant(default, space, [0.8, 0.7])
+    np.testing.assert_allclose(design_values(varied, space), (0.8, 0.7), rtol=1e-12)
+    narrow = DesignSpace(parameters=tuple(
+        DesignParameter(name=p.name, kind=p.kind, entries=p.entries, low=0.9, high=1.0,
+                        scale=p.scale) for p in space.parameters), equalities=(),
+        tendon_force=1.0, source="narrow.toml")
+    assert design_values(default, narrow) == (0.9, 0.9)  # 0.6 and 0.5 clipped to [0.9, 1]
+    wrong = DesignSpace(parameters=(DesignParameter(
+        name="arm", kind="moment_arm", entries=(("f1_flexor", "no_such_joint"),), low=0.1,
+        high=1.0),), equalities=(), tendon_force=1.0, source="wrong.toml")
+    with pytest.raises(InputError, match="wrong.toml: parameter 'arm'.*no_such_joint"):
+        design_values(default, wrong)

@@ -215,3 +215,66 @@ def test_palm_pose_of_demo_grasps_is_the_identity(demo: tuple[Hand, list[Grasp]]
     # the closing test closes from the grasps' palm pose onto CYLINDER, placed for the identity
     for grasp in demo[1]:
         np.testing.assert_allclose(grasp.base_pose.position, Pose.identity().position)
+
+
+# ---------------------------------------------------------------------- a design's closing
+def test_design_sliders_close_the_hand_as_the_mjcf_built_with_those_values() -> None:
+    from underact.analysis.closing import TendonClosingSettings, trace_closing
+    from underact.design.sweep_builtin import builtin_sweep, sdm_design_space
+    from underact.design.sweep_replay import replay
+    from underact.model.objects import get_object
+    from underact.model.scene import Scene
+    from underact.model.sdm_hand import sdm_hand_xml
+
+    spec = builtin_sweep("sdm", grid="torque_ratio=0.6,stiffness_ratio=0.5",
+                         approaches_per_object=4, objects=("glass",))
+    grasp = replay(spec, 0, 0).grasp
+    assert grasp is not None
+    parts = get_object("glass").collision_parts()
+    hand = Hand.from_xml_string(sdm_hand_xml())  # torque ratio 0.6, stiffness ratio 0.5
+    shown = PoolViewer(hand, [grasp], object_parts=lambda _: parts, port=free_port(),
+                       design=sdm_design_space())
+    try:
+        np.testing.assert_allclose(shown.design_values, (0.6, 0.5), rtol=1e-12)
+        before = shown.trace_closing()
+        shown.set_design([0.2, 1.0])  # re-traces the shown closing with the new design
+        assert shown.trace is not None and shown.trace is not before
+        assert "torque_ratio = 0.2, stiffness_ratio = 1" in shown._gui["events"].content
+        built = Hand.from_xml_string(sdm_hand_xml(torque_ratio=0.2, stiffness_ratio=1.0))
+        expected = trace_closing(Scene(built, parts, object_name=grasp.object.name),
+                                 grasp.base_pose, TendonMechanism(built),
+                                 settings=TendonClosingSettings(record_trajectory=True))
+        assert shown.trace.trajectory is not None and expected.trajectory is not None
+        np.testing.assert_allclose(shown.trace.trajectory[1], expected.trajectory[1],
+                                   atol=1e-9)
+        assert not np.allclose(before.final.joint_values, shown.trace.final.joint_values)
+        with pytest.raises(InputError, match="'torque_ratio' = 1.5 is outside"):
+            shown.set_design([1.5, 0.5])
+    finally:
+        shown.close()
+    plain = PoolViewer(hand, [grasp], port=free_port())
+    try:
+        with pytest.raises(InputError, match="no design space"):
+            plain.set_design([0.6, 0.5])
+    finally:
+        plain.close()
+
+
+def test_cli_names_a_bad_design_file(tmp_path: Path) -> None:
+    from underact.cli.view_cmd import view
+
+    hand_path, grasps_path = tmp_path / "gripper.xml", tmp_path / "grasps.json"
+    hand_path.write_text(demo_hand_xml(), encoding="utf-8")
+    save_grasps(grasps_path, underact.load_demo()[1], hand_path=hand_path.name)
+    design = tmp_path / "design.toml"
+    design.write_text('[[parameter]]\nname = "arm"\nkind = "moment_arm"\n'
+                      'entries = [["hand", "no_such_joint"]]\nmin = 0.001\nmax = 0.01\n',
+                      encoding="utf-8")
+    app = typer.Typer()
+    app.command("view")(view)
+    app.command("unused")(lambda: None)
+    result = CliRunner().invoke(app, ["view", str(hand_path), str(grasps_path), "--design",
+                                      str(design), "--port", str(free_port()),
+                                      "--serve-seconds", "0"])
+    assert result.exit_code == 1
+    assert "design.toml: parameter 'arm'" in result.stderr and "no_such_joint" in result.stderr

@@ -27,7 +27,9 @@ EPILOG = (
     "them by verdict, toggles forces, friction cones and the object, and traces the hand's "
     "underactuated closing from the grasp's palm pose, with a slider to scrub it. Without an "
     "actuation option the grasps are shown as geometry; with --tendon-force, --total-tension "
-    "or --tension-bounds every grasp is analysed first and coloured by its verdict. Needs the "
+    "or --tension-bounds every grasp is analysed first and coloured by its verdict. With "
+    "--design DESIGN.toml the panel has a slider per design parameter and closes the hand again "
+    "with the values you set, to see how a design changes its shape and its closing. Needs the "
     "'view' extra: pip install 'underact[view]'. "
     "Example: underact view hand.xml pool.json --tendon-force hand=20"
 )
@@ -46,6 +48,10 @@ def view(
         min=1, max=65535, help="Port (the next free one when taken).")] = 8080,
     backend: Annotated[str, typer.Option(
         help="QP backend when analysing: auto | active-set | nnls | piqp | clarabel.")] = "auto",
+    design: Annotated[Path | None, typer.Option(
+        metavar="DESIGN.toml",
+        help="Design space of the hand, as for sweep and optimize: one slider per parameter, "
+             "for closing the hand with other moment arms or stiffnesses.")] = None,
     serve_seconds: Annotated[float | None, typer.Option(
         "--serve-seconds", min=0.0,
         help="Stop after this many seconds instead of at Ctrl-C (scripts, tests).")] = None,
@@ -59,6 +65,7 @@ def view(
         from underact.cli.options import parse_actuation
         from underact.cli.render import progress_bar
         from underact.cli.render_cmd import object_parts_of
+        from underact.design.design_file import load_design
         from underact.model.grasp_file import load_grasps
         from underact.model.hand import Hand
         from underact.report.viewer import PoolViewer
@@ -82,7 +89,8 @@ def view(
             return parts[grasp.object.name]
 
         viewer = PoolViewer(hand, grasp_set.grasps, results=results, object_parts=object_parts,
-                            host=host, port=port)
+                            host=host, port=port,
+                            design=load_design(design) if design is not None else None)
         stderr = Console(stderr=True, highlight=False)
         stderr.print(f"viewer: {viewer.url}  ({len(grasp_set.grasps)} grasps; Ctrl-C stops)")
         try:

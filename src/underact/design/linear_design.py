@@ -30,7 +30,8 @@ from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.typed import FloatArray
 
-__all__ = ["design_blocks", "design_bounds", "design_variant", "export_design"]
+__all__ = ["design_blocks", "design_bounds", "design_values", "design_variant",
+           "export_design"]
 
 
 def _fixed_tendon_coefficients(hand: Hand) -> dict[tuple[str, str], float]:
@@ -162,6 +163,37 @@ def export_design(hand_file: Path, space: DesignSpace, p: FloatArray, k: FloatAr
                 raise ModelError(f"{hand_file}: no <joint name={joint!r}> to update")
             element.set("stiffness", f"{parameter.mjcf_value(value):.12g}")
     return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def design_values(hand: Hand, space: DesignSpace) -> tuple[float, ...]:
+    """The design-space parameters as ``hand`` has them (file order).
+
+    The inverse of :func:`design_variant`. A parameter's value is read from its first entry (a
+    moment arm from the fixed tendon's coefficient, ``−coef / scale``; a stiffness from the
+    joint's, ``K / scale``), then clipped to its bounds, so the result is always a valid
+    :func:`design_variant` argument.
+
+    Raises
+    ------
+    InputError
+        A parameter names a joint or fixed-tendon entry the hand does not have.
+    """
+    fixed = _fixed_tendon_coefficients(hand)
+    values = []
+    for parameter in space.parameters:
+        entry = parameter.entries[0]
+        if parameter.kind == "moment_arm":
+            if (entry[0], entry[1]) not in fixed:
+                raise InputError(f"{space.source}: parameter {parameter.name!r}: the hand has "
+                                 f"no fixed tendon {entry[0]!r} on joint {entry[1]!r}")
+            value = -fixed[(entry[0], entry[1])] / parameter.scale
+        else:
+            if entry[0] not in hand.joint_names:
+                raise InputError(f"{space.source}: parameter {parameter.name!r}: unknown joint "
+                                 f"{entry[0]!r}; {format_choices(hand.joint_names)}")
+            value = float(hand.joint_stiffness[hand.joint_names.index(entry[0])]) / parameter.scale
+        values.append(min(max(value, parameter.low), parameter.high))
+    return tuple(values)
 
 
 def design_variant(hand: Hand, space: DesignSpace, values: Sequence[float]) -> Hand:

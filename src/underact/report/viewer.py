@@ -15,7 +15,10 @@ drawings into a :class:`viser.ViserServer` and adds the controls:
 * **closing**: the underactuated closing of the hand from the grasp's palm pose
   (:func:`~underact.analysis.closing.trace_closing`, the hand's own springs and tendons, i.e. the
   posture of this design) traced on request, and a **closing step** slider to scrub it; contact
-  events are listed with their force fraction s.
+  events are listed with their force fraction s;
+* **design** (with a design space): one slider per parameter (moment arms as torque ratios,
+  stiffnesses, …) and a button that closes again with those values, to see how a design changes
+  the pre-contact shape and the closing (:meth:`PoolViewer.set_design`).
 
 The server binds ``127.0.0.1`` unless told otherwise (``host="0.0.0.0"`` shares it on the
 network) and needs no internet: viser serves its own client.
@@ -46,6 +49,7 @@ from underact.typed import FloatArray, IntArray
 
 if TYPE_CHECKING:
     from underact.analysis.closing import ClosingTrace
+    from underact.design.design_file import DesignSpace
     from underact.model.hand import Hand
 
 __all__ = ["DEFAULT_HOST", "GraspDrawing", "PoolViewer", "grasp_drawing", "surface_mesh"]
@@ -188,22 +192,33 @@ class PoolViewer:
         the next free port when ``port`` is taken: see :attr:`port`.
     friction_edges
         Cone edges drawn per contact.
+    design
+        A design space of ``hand`` (:func:`~underact.design.design_file.load_design`): the panel
+        then has one slider per parameter, and closings use the hand with those values
+        (:meth:`set_design`). They start at the hand's own values
+        (:func:`~underact.design.linear_design.design_values`).
 
     Raises
     ------
     InputError
-        viser is not installed (``pip install 'underact[view]'``), no grasps, or results that
-        do not match the grasps.
+        viser is not installed (``pip install 'underact[view]'``), no grasps, results that
+        do not match the grasps, or a design space that names what the hand does not have.
     """
 
     def __init__(self, hand: Hand, grasps: Sequence[Grasp], *,
                  results: Sequence[EquilibriumResult | None] | None = None,
                  object_parts: Callable[[Grasp], Sequence[CollisionPart] | None] | None = None,
-                 host: str = DEFAULT_HOST, port: int = 8080, friction_edges: int = 8) -> None:
+                 host: str = DEFAULT_HOST, port: int = 8080, friction_edges: int = 8,
+                 design: DesignSpace | None = None) -> None:
+        from underact.design.linear_design import design_values
+
         viser = _import_viser()
         if not grasps:
             raise InputError("nothing to view: no grasps")
         self.hand, self.grasps = hand, tuple(grasps)
+        self.design = design
+        self.design_values = design_values(hand, design) if design is not None else ()
+        self.closing_hand = hand  # the hand with the design's values: what closings use
         self.results = tuple(results) if results is not None else (None,) * len(self.grasps)
         if len(self.results) != len(self.grasps):
             raise InputError(f"{len(self.results)} results for {len(self.grasps)} grasps")
@@ -279,8 +294,33 @@ class PoolViewer:
         self._gui["closing step"].disabled = True
         self._gui["events"].content = ""
 
+    def set_design(self, values: Sequence[float]) -> None:
+        """Close with the design's parameters at ``values`` (file order) from now on.
+
+        A traced closing is traced again with them.
+
+        Raises
+        ------
+        InputError
+            No design space was given, the wrong number of values, or one outside its bounds.
+        """
+        from underact.design.linear_design import design_variant
+
+        if self.design is None:
+            raise InputError("no design space: give the viewer one (underact view --design)")
+        self.closing_hand = design_variant(self.hand, self.design, [float(v) for v in values])
+        self.design_values = tuple(float(v) for v in values)
+        for parameter, value in zip(self.design.parameters, self.design_values, strict=True):
+            slider = self._gui[f"design/{parameter.name}"]
+            if slider.value != value:
+                slider.value = value
+        if self.trace is not None:
+            self.trace_closing()
+
     def trace_closing(self, force: float | None = None) -> ClosingTrace:
-        """Close the hand (its own design) from the current grasp's palm pose; scrub it after.
+        """Close the hand from the current grasp's palm pose; scrub it after.
+
+        The hand has the design's values (:meth:`set_design`), else its own.
 
         Parameters
         ----------
@@ -309,8 +349,9 @@ class PoolViewer:
         if not parts:
             raise InputError(f"grasp {grasp.id!r}: its object's shape is unknown, so the hand "
                              "cannot be closed on it")
-        scene = Scene(self.hand, parts, object_name=grasp.object.name)
-        self.trace = run_closing(scene, grasp.base_pose, TendonMechanism(self.hand), force=force,
+        scene = Scene(self.closing_hand, parts, object_name=grasp.object.name)
+        self.trace = run_closing(scene, grasp.base_pose, TendonMechanism(self.closing_hand),
+                                 force=force,
                                  settings=TendonClosingSettings(record_trajectory=True))
         assert self.trace.trajectory is not None
         steps = len(self.trace.trajectory[0])
@@ -319,7 +360,8 @@ class PoolViewer:
             slider.max = max(steps - 1, 1)
             slider.value = steps - 1
             slider.disabled = False
-        self._gui["events"].content = _events_text(self.trace)
+        self._gui["events"].content = _design_text(self.design, self.design_values) \
+            + _events_text(self.trace)
         self.scrub(steps - 1)
         return self.trace
 
@@ -330,7 +372,7 @@ class PoolViewer:
         ramps, postures = self.trace.trajectory
         step = min(max(int(step), 0), len(ramps) - 1)
         grasp = self.grasps[self.current]
-        drawing = grasp_drawing(self.hand, grasp, object_parts=self._parts(grasp),
+        drawing = grasp_drawing(self.closing_hand, grasp, object_parts=self._parts(grasp),
                                 joint_values=postures[step], friction_edges=self._edges)
         self._draw(drawing, caption=f"{drawing.caption}  \nclosing step {step}: "
                                     f"s = {ramps[step]:.3f}")
@@ -360,6 +402,15 @@ class PoolViewer:
             self._gui["closing step"] = gui.add_slider("closing step", 0, 1, 1, 0,
                                                        disabled=True)
             self._gui["events"] = gui.add_markdown("")
+        if self.design is not None:
+            with gui.add_folder("design"):
+                for parameter, value in zip(self.design.parameters, self.design_values,
+                                            strict=True):
+                    self._gui[f"design/{parameter.name}"] = gui.add_slider(
+                        parameter.name, parameter.low, parameter.high,
+                        (parameter.high - parameter.low) / 100 or 1.0, value)
+                self._gui["apply design"] = gui.add_button("close with this design")
+            self._gui["apply design"].on_click(lambda _: self._on_design())
         self._gui["verdict"].on_update(lambda _: self._on_verdict())
         self._gui["grasp"].on_update(lambda _: self._on_grasp())
         self._gui["trace"].on_click(lambda _: self.trace_closing())
@@ -367,6 +418,13 @@ class PoolViewer:
             lambda _: self.scrub(int(self._gui["closing step"].value)))
         for name in ("forces", "cones", "object"):
             self._gui[name].on_update(lambda _: self._apply_visibility())
+
+    def _on_design(self) -> None:
+        assert self.design is not None
+        self.set_design([float(self._gui[f"design/{p.name}"].value)
+                         for p in self.design.parameters])
+        if self.trace is None:
+            self.trace_closing()
 
     def _on_verdict(self) -> None:
         chosen = str(self._gui["verdict"].value)
@@ -418,6 +476,13 @@ class PoolViewer:
             for key, handle in self._handles.items():
                 if key.split("/")[0] in groups:
                     handle.visible = visible
+
+
+def _design_text(design: DesignSpace | None, values: Sequence[float]) -> str:
+    if design is None:
+        return ""
+    return "design: " + ", ".join(f"{p.name} = {v:.4g}" for p, v in zip(
+        design.parameters, values, strict=True)) + "  \n"
 
 
 def _events_text(trace: ClosingTrace) -> str:
