@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from underact.exceptions import InputError
 
 if TYPE_CHECKING:
+    from underact.design.sweep_replay import Replay
     from underact.model.hand import Hand
     from underact.report.html import GalleryGrasp
 
@@ -33,8 +34,7 @@ def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> 
     InputError
         The sweep's hand or objects cannot be found, or changed since the sweep.
     """
-    from underact.design.sweep_replay import Replay, replay, spec_from_run
-    from underact.report.render import plot_closing_snapshots, render_grasp
+    from underact.design.sweep_replay import replay, spec_from_run
 
     spec = spec_from_run(run)
     pictures: dict[str, Path] = {}
@@ -46,17 +46,27 @@ def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> 
         row = int(match.group(2)), int(match.group(3))
         again = replays[row] = replays.get(row) or replay(spec, *row)
         path = scratch / f"sweep_{number:03d}.png"
-        if match.group(1) and again.closing is not None:
-            plot_closing_snapshots(again.hand, again.obj.collision_parts(), again.closing.trace,
-                                   path, title=f"{entry.object}, approach {entry.approach}")
-        elif match.group(1) or again.grasp is None or again.closing is None \
-                or again.closing.final is None:
-            continue  # touched nothing (at the end): nothing to draw
-        else:
-            render_grasp(again.hand, again.grasp, path, result=again.closing.final,
-                         size=PICTURE_SIZE, object_parts=again.obj.collision_parts())
-        pictures[entry.key] = path
+        if _draw_replay(again, path, closing=match.group(1) is not None,
+                        title=f"{entry.object}, approach {entry.approach}"):
+            pictures[entry.key] = path
     return pictures
+
+
+def _draw_replay(again: Replay, path: Path, *, closing: bool, title: str) -> bool:
+    """Draw a re-run row's closing snapshots, or its final grasp; False: nothing to draw."""
+    from underact.report.render import plot_closing_snapshots, render_grasp
+
+    if again.closing is None:
+        return False  # the approach touched nothing
+    if closing:
+        plot_closing_snapshots(again.hand, again.obj.collision_parts(), again.closing.trace,
+                               path, title=title)
+        return True
+    if again.grasp is None or again.closing.final is None:
+        return False  # nothing touches at the end
+    render_grasp(again.hand, again.grasp, path, result=again.closing.final, size=PICTURE_SIZE,
+                 object_parts=again.obj.collision_parts())
+    return True
 
 
 def _pool_hand(pool_file: Path, hand_path: Path | None, sha256: str | None) -> Hand:
