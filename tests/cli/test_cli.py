@@ -7,6 +7,7 @@ traceback, 2 usage, 3 ``--fail-on-unstable`` with a non-stable grasp.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import xml.etree.ElementTree as ET
@@ -204,6 +205,23 @@ def test_analyze_table_output(runner: CliRunner, files: tuple[Path, Path]) -> No
     assert result.exit_code == 0, result.stderr
     for grasp in underact.load_demo()[1]:
         assert grasp.id in result.stdout
+
+
+def test_bracketed_names_and_units_are_printed_as_written(runner: CliRunner,
+                                                          files: tuple[Path, Path],
+                                                          tmp_path: Path) -> None:
+    # rich reads "[word]" as a style tag: user names and our units must be escaped
+    hand_path, _ = files
+    grasps = [dataclasses.replace(g, id=f"{g.id}[red]") for g in underact.load_demo()[1]]
+    grasps_path = tmp_path / "bracketed.json"
+    save_grasps(grasps_path, grasps, hand_path=str(hand_path))
+    result = _run(runner, "analyze", hand_path, grasps_path, "-t", "hand=20", "--details")
+    assert result.exit_code == 0, result.stderr
+    for grasp in grasps:
+        assert grasp.id in result.stdout and f"{grasp.id}: contacts" in result.stdout
+    assert "size x × y × z [mm]" in _run(runner, "objects", "list").stdout
+    assert "Picture width [px]" in _run(runner, "render", "--help").stdout
+    assert "pip install 'underact[view]'" in " ".join(_run(runner, "view", "--help").stdout.split())
 
 
 @pytest.mark.parametrize("backend", ["piqp", "clarabel"])

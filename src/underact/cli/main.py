@@ -14,6 +14,7 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from underact.cli.common import (
     EXIT_ERROR,
@@ -211,7 +212,8 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
         render_results(results, console(), details=details)
     failed = [r.grasp_id for r in results if r.verdict is Verdict.INDETERMINATE]
     if failed:
-        Console(stderr=True).print(f"[red]error:[/] the solver gave no answer for {failed}")
+        Console(stderr=True).print(f"[red]error:[/] the solver gave no answer for "
+                                   f"{escape(str(failed))}")
         return EXIT_ERROR
     if fail_on_unstable and any(r.verdict is not Verdict.STABLE for r in results):
         return EXIT_NOT_STABLE
@@ -223,9 +225,9 @@ def _warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path
 
     if recorded is not None and recorded != sha256_file(hand_file):
         Console(stderr=True).print(
-            f"[yellow]warning:[/] {grasps_file} records hand sha256 {recorded[:12]}…, but "
-            f"{hand_file} has {sha256_file(hand_file)[:12]}…: the grasps were made for another "
-            "version of the hand", highlight=False)
+            f"[yellow]warning:[/] {escape(str(grasps_file))} records hand sha256 "
+            f"{recorded[:12]}…, but {escape(str(hand_file))} has {sha256_file(hand_file)[:12]}…: "
+            "the grasps were made for another version of the hand", highlight=False)
 
 
 def _prepare_backend(backend: str) -> None:

@@ -41,7 +41,8 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
                                      "objective_N2m2": result.objective,
                                      "seconds": round(result.solve_time_s, 3),
                                      "grasps": len(result.grasp_ids)}))
-        err.print(f"{label}: {result.status} in {result.solve_time_s:.1f} s", highlight=False)
+        err.print(f"{label}: {result.status} in {result.solve_time_s:.1f} s", highlight=False,
+                  markup=False)
 
     postures = np.array([hand.joint_vector(g.joint_values) for g in grasps])
     study = run_gripper_study(gripper_blocks(hand, grasps), postures, log=log)
@@ -49,7 +50,7 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
     write_text_atomic(out / "solver.log", "\n".join(log_lines) + "\n")
     _print_table(study)
     err.print(f"wrote {out}/table1.md, table1.csv, unbalanced.csv, fig6.png, gripper_*.xml, "
-              "solver.log", highlight=False)
+              "solver.log", highlight=False, markup=False)
     return 0
 
 
@@ -89,7 +90,7 @@ def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
                 provenance={"command": "underact optimize gripper",
                             "parameters": settings.to_dict(), "seed": None})
     err.print(f"pool: {len(result.grasps)} force-closure grasps + {len(images)} transposes "
-              f"in {time.perf_counter() - start:.1f} s", highlight=False)
+              f"in {time.perf_counter() - start:.1f} s", highlight=False, markup=False)
     return grasps
 
 
@@ -189,5 +190,5 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
                       f"[{parameter.low:g}, {parameter.high:g}]")
     console().print(table)
     Console(stderr=True).print(f"{result.status} in {result.solve_time_s:.2f} s; wrote {out}",
-                               highlight=False)
+                               highlight=False, markup=False)
     return 0

@@ -110,7 +110,7 @@ def list_objects() -> None:
     def run() -> int:
         from underact.model.household import builtin_names, builtin_object
 
-        table = Table("name", "size x × y × z [mm]", "μ", "description")
+        table = Table("name", "size x × y × z \\[mm]", "μ", "description")
         for name in builtin_names():
             obj = builtin_object(name)
             size = " × ".join(f"{v:.0f}" for v in obj.size_mm)
@@ -155,7 +155,7 @@ def _render_summary(summary: dict[str, Any], out: Console) -> None:
                              strict=True):
         label = f"[{lo:g}, {hi:g})" if hi is not None else f"≥ {lo:g}"
         lines.append(f"  ε_L1 {label:>12s} {count:6d} {'█' * round(30 * count / width)}")
-    out.print("\n".join(lines) or "  no ε recorded", highlight=False)
+    out.print("\n".join(lines) or "  no ε recorded", highlight=False, markup=False)
 
 
 def _command_line() -> str:

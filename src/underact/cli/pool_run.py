@@ -55,10 +55,10 @@ def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: floa
     for name, stat in result.stats.items():
         err.print(f"{name:>20s}: {stat.kept:4d} kept of {stat.approaches} approaches "
                   f"({stat.missed} missed, {stat.rejected} without force closure)",
-                  highlight=False)
+                  highlight=False, markup=False)
     rate = sum(s.approaches for s in result.stats.values()) / max(result.seconds, 1e-9)
     err.print(f"wrote {len(result.grasps)} grasps to {out} in {result.seconds:.1f} s "
-              f"({rate:.0f} approaches/s)", highlight=False)
+              f"({rate:.0f} approaches/s)", highlight=False, markup=False)
     return 0
 
 
@@ -104,7 +104,7 @@ def run_transpose(*, pool: Path, out: Path, symmetry_map: Path | None,
     skipped = f"; {len(mirrored)} already had one" if mirrored else ""
     Console(stderr=True).print(f"wrote {len(grasp_set.grasps) + len(transposed)} grasps "
                                f"({len(transposed)} new transposes{skipped}) to {out}",
-                               highlight=False)
+                               highlight=False, markup=False)
     return 0
 
 

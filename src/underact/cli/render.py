@@ -8,6 +8,7 @@ from contextlib import contextmanager
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -33,10 +34,10 @@ def render_results(results: Sequence[EquilibriumResult], console: Console, *,
                             ("min f_n [N]", "right"), ("solver", "left")):
         table.add_column(column, justify=justify, no_wrap=column == "grasp")  # type: ignore[arg-type]
     for r in results:
-        tensions = ", ".join(f"{n}={_fmt(t, 3)}" for n, t in
-                             zip(r.actuator_names, r.actuator_forces, strict=True))
+        tensions = escape(", ".join(f"{n}={_fmt(t, 3)}" for n, t in
+                                    zip(r.actuator_names, r.actuator_forces, strict=True)))
         relative = r.residual_norm / r.actuation_scale
-        table.add_row(r.grasp_id, f"[{_STYLE[r.verdict]}]{r.verdict.value}[/]",
+        table.add_row(escape(r.grasp_id), f"[{_STYLE[r.verdict]}]{r.verdict.value}[/]",
                       _fmt(r.residual_norm, 3), _fmt(relative, 2), tensions,
                       _fmt(float(np.min(r.normal_forces)), 3),
                       f"{r.solver.backend}:{r.solver.status.value} "
@@ -50,15 +51,15 @@ def render_results(results: Sequence[EquilibriumResult], console: Console, *,
 
 
 def _contact_table(result: EquilibriumResult) -> Table:
-    table = Table(title=f"{result.grasp_id}: contacts ({result.verdict.value})",
+    table = Table(title=f"{escape(result.grasp_id)}: contacts ({result.verdict.value})",
                   title_justify="left")
     for column in ("#", "body", "f_n [N]", "|f_t| [N]", "f (world) [N]"):
         table.add_column(column)
     for i, (body, fn, ft, f) in enumerate(zip(result.contact_bodies, result.normal_forces,
                                               result.tangential_forces, result.contact_forces,
                                               strict=True)):
-        table.add_row(str(i), body, _fmt(fn), _fmt(float(np.linalg.norm(ft))),
-                      "[" + ", ".join(_fmt(v, 3) for v in f) + "]")
+        table.add_row(str(i), escape(body), _fmt(fn), _fmt(float(np.linalg.norm(ft))),
+                      escape("[" + ", ".join(_fmt(v, 3) for v in f) + "]"))
     if result.verdict is Verdict.SLIP:
         table.caption = (f"no legal contact forces: certified gap ≥ "
                          f"{result.infeasibility_margin:.3g} (relative joint-torque units)")
@@ -67,7 +68,8 @@ def _contact_table(result: EquilibriumResult) -> Table:
 
 def render_hand(hand: Hand, console: Console) -> None:
     """Joints (type, range, stiffness, rest), tendons and actuators of a hand."""
-    table = Table(title=f"{hand.source}: base body {hand.base_body!r}", title_justify="left")
+    table = Table(title=escape(f"{hand.source}: base body {hand.base_body!r}"),
+                  title_justify="left")
     for column in ("joint", "type", "range", "stiffness", "rest"):
         table.add_column(column)
     unit = {"hinge": ("rad", "N·m/rad"), "slide": ("m", "N/m")}
@@ -75,8 +77,8 @@ def render_hand(hand: Hand, console: Console) -> None:
                                              hand.joint_ranges, hand.joint_stiffness,
                                              hand.spring_reference, strict=True):
         length, spring = unit[kind]
-        table.add_row(name, kind, f"[{lo:.4g}, {hi:.4g}] {length}", f"{k:.4g} {spring}",
-                      f"{rest:.4g} {length}")
+        table.add_row(escape(name), kind, escape(f"[{lo:.4g}, {hi:.4g}] {length}"),
+                      f"{k:.4g} {spring}", f"{rest:.4g} {length}")
     console.print(table)
     ratio = hand.actuation.tendon_ratio
     actuators = Table(title="actuators → tendon tensions (δ = R a)", title_justify="left")
@@ -85,7 +87,7 @@ def render_hand(hand: Hand, console: Console) -> None:
     for k, name in enumerate(hand.actuator_names):
         pulled = ", ".join(f"{t} ({ratio[i, k]:.4g})" for i, t in enumerate(hand.tendon_names)
                            if ratio[i, k] > 0)
-        actuators.add_row(name, pulled)
+        actuators.add_row(escape(name), escape(pulled))
     console.print(actuators)
 
 

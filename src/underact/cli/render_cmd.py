@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from underact.cli.common import EXIT_ERROR, HandArgument, guard
 from underact.exceptions import InputError
@@ -58,8 +59,8 @@ def render(
     backend: Annotated[str, typer.Option(
         help="QP backend when analysing: auto | active-set | nnls | piqp | clarabel.")] = "auto",
     friction_edges: Annotated[int, typer.Option(min=3, help="Edges per friction cone.")] = 8,
-    width: Annotated[int, typer.Option(min=100, max=10000, help="Picture width [px].")] = 960,
-    height: Annotated[int, typer.Option(min=100, max=10000, help="Picture height [px].")] = 720,
+    width: Annotated[int, typer.Option(min=100, max=10000, help="Picture width \\[px].")] = 960,
+    height: Annotated[int, typer.Option(min=100, max=10000, help="Picture height \\[px].")] = 720,
 ) -> None:
     """Draw one grasp of GRASPS.json with HAND.xml as a PNG (3-D, matplotlib, headless).
 
@@ -102,9 +103,10 @@ def _render_file(hand_file: Path, grasps_file: Path, *, grasp_id: str, out: Path
                  object_parts=object_parts_of(grasp_set, chosen))
     stderr = Console(stderr=True, highlight=False)
     verdict = "geometry only" if result is None else result.verdict.value
-    stderr.print(f"wrote {out} ({size[0]} × {size[1]} px, grasp {chosen.id}: {verdict})")
+    stderr.print(f"wrote {out} ({size[0]} × {size[1]} px, grasp {chosen.id}: {verdict})",
+                 markup=False)
     if result is not None and result.verdict is Verdict.INDETERMINATE:
-        stderr.print(f"[red]error:[/] the solver gave no answer for {chosen.id!r}")
+        stderr.print(f"[red]error:[/] the solver gave no answer for {escape(repr(chosen.id))}")
         return EXIT_ERROR
     return 0
 

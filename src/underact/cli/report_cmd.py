@@ -35,7 +35,7 @@ def report(
         result = build_report(run, out)
         count = len(result.images)
         console().print(f"wrote {result.index} ({result.kind} run, {count} "
-                        f"image{'' if count == 1 else 's'})", highlight=False)
+                        f"image{'' if count == 1 else 's'})", highlight=False, markup=False)
         return 0
 
     guard(body)

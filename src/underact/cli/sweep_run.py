@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
@@ -114,7 +115,7 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
         where = describe_executor(executor)
         total = len(spec.designs) * pool.size
         err.print(f"sweep: {len(spec.designs)} designs × {pool.size} approaches = {total} "
-                  f"evaluations on {where}", highlight=False)
+                  f"evaluations on {where}", highlight=False, markup=False)
         job = bar.add_task("closing + analysis", total=total)
         run = run_sweep(spec, store, executor=executor, pool=pool,
                         max_in_flight=4 * executor_slots(executor),
@@ -132,7 +133,7 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     _print_scores(scores, run)
     err.print(f"wrote {out}/results.sqlite, results.csv, scores.csv, summary.json, fig3.png, "
               "approaches.json",
-              highlight=False)
+              highlight=False, markup=False)
     return 0
 
 
@@ -168,7 +169,7 @@ def _write_summary(out: Path, spec: SweepSpec, scores: SweepScores, run: Any, wh
 def _print_scores(scores: SweepScores, run: Any) -> None:
     table = Table(title="Best designs (average of per-object normalised stable counts)")
     for name in (*scores.names, *scores.objects, "average"):
-        table.add_column(name, justify="right")
+        table.add_column(escape(name), justify="right")
     for i in np.argsort(-scores.average, kind="stable")[:5]:
         table.add_row(*(f"{v:g}" for v in scores.designs[i]),
                       *(str(v) for v in scores.stable[i]), f"{scores.average[i]:.3f}")
@@ -177,7 +178,7 @@ def _print_scores(scores: SweepScores, run: Any) -> None:
     best = ", ".join(f"{k} = {v:g}" for k, v in scores.best.items())
     rate = f" ({run.rate:.0f} evaluations/s)" if run.computed else ""
     out.print(f"optimum: {best}; {run.computed} evaluations computed in "
-              f"{run.seconds:.1f} s{rate}", highlight=False)
+              f"{run.seconds:.1f} s{rate}", highlight=False, markup=False)
     if scores.errors.sum():
         out.print(f"[yellow]{int(scores.errors.sum())} evaluations could not be analysed "
                   "(verdict 'error' in results.csv)[/yellow]")
@@ -231,7 +232,7 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
             counts = np.array([len(a) for a in pool.approaches], dtype=float)
             scores: np.ndarray = (stable / counts).mean(axis=1)
             err.print(f"  {counter[0]} designs evaluated, best so far "
-                      f"{max(scores.max(), 0):.3f}", highlight=False)
+                      f"{max(scores.max(), 0):.3f}", highlight=False, markup=False)
             return scores
 
         result = search(objective, space, method=method, seed=seed,  # type: ignore[arg-type]
@@ -239,6 +240,6 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
     write_json_atomic(out / "search.json", {"inputs": spec.inputs(), "result": result.to_dict(),
                                             "seconds": round(time.perf_counter() - start, 3)})
     _write_history(out, names, result.history_designs, result.history_values)
-    console().print(result.summary(), highlight=False)
-    err.print(f"wrote {out}/search.json, history.csv, history.png", highlight=False)
+    console().print(result.summary(), highlight=False, markup=False)
+    err.print(f"wrote {out}/search.json, history.csv, history.png", highlight=False, markup=False)
     return 0

@@ -30,7 +30,7 @@ EPILOG = (
     "or --tension-bounds every grasp is analysed first and coloured by its verdict. With "
     "--design DESIGN.toml the panel has a slider per design parameter and closes the hand again "
     "with the values you set, to see how a design changes its shape and its closing. Needs the "
-    "'view' extra: pip install 'underact[view]'. "
+    "'view' extra: pip install 'underact\\[view]'. "
     "Example: underact view hand.xml pool.json --tendon-force hand=20"
 )
 
@@ -92,7 +92,8 @@ def view(
                             host=host, port=port,
                             design=load_design(design) if design is not None else None)
         stderr = Console(stderr=True, highlight=False)
-        stderr.print(f"viewer: {viewer.url}  ({len(grasp_set.grasps)} grasps; Ctrl-C stops)")
+        stderr.print(f"viewer: {viewer.url}  ({len(grasp_set.grasps)} grasps; Ctrl-C stops)",
+                     markup=False)
         try:
             if serve_seconds is None:
                 while True:

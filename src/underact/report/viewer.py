@@ -14,8 +14,8 @@ drawings into a :class:`viser.ViserServer` and adds the controls:
 * **forces**, **friction cones** and **object** toggles;
 * **closing**: the underactuated closing of the hand from the grasp's palm pose
   (:func:`~underact.analysis.closing.trace_closing`, with the hand's own springs and tendons or
-  the design's values below, i.e. the posture of that design) traced on request, and a **closing step** slider to scrub it; contact
-  events are listed with their force fraction s;
+  the design's values below, i.e. the posture of that design) traced on request, and a
+  **closing step** slider to scrub it; contact events are listed with their force fraction s;
 * **design** (with a design space): one slider per parameter (moment arms as torque ratios,
   stiffnesses, …) and a button that closes again with those values, to see how a design changes
   the pre-contact shape and the closing (:meth:`PoolViewer.set_design`).
