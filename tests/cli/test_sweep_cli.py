@@ -331,3 +331,58 @@ def test_designs_per_task_changes_the_tasks_not_the_rows(tmp_path: Path,
     assert inspect.signature(sweep).parameters["designs_per_task"].default == DESIGNS_PER_TASK
     result = _invoke("sweep", "sdm", "--out", tmp_path / "bad", *SMALL, "--designs-per-task", "0")
     assert result.exit_code != 0 and "designs-per-task" in result.output
+
+
+# ---------------------------------------------------------------------------- underact closing
+def _stored(folder: Path, design: int, grasp: int) -> dict[str, Any]:
+    with closing(_connect_read_only(folder / "results.sqlite")) as conn:
+        cursor = conn.execute("SELECT * FROM results WHERE design = ? AND grasp = ?",
+                              (design, grasp))
+        names = [c[0] for c in cursor.description]
+        return dict(zip(names, cursor.fetchone(), strict=True))
+
+
+def test_closing_reruns_a_row_and_writes_its_trajectory(tmp_path: Path,
+                                                         small_reference: Path) -> None:
+    import numpy as np
+    from PIL import Image
+
+    with closing(_connect_read_only(small_reference / "results.sqlite")) as conn:
+        design, grasp = conn.execute("SELECT design, grasp FROM results WHERE events > 0 "
+                                     "ORDER BY events DESC, design, grasp").fetchone()
+    row = _stored(small_reference, design, grasp)
+    out, png = tmp_path / "closing.json", tmp_path / "closing.png"
+    result = _ok(_invoke("closing", small_reference, "--design", design, "--grasp", grasp,
+                         "--out", out, "--png", png))
+    assert "reproduces the stored row" in result.stdout
+    document = json.loads(out.read_text(encoding="utf-8"))
+    assert document["stored_row"] == row and document["verdict"] == row["verdict"]
+    assert (document["object"], document["approach"]) == (row["object"], row["approach"])
+    assert sum(1 for e in document["events"] if e["contacts"]) == row["events"]
+    s = np.array(document["trajectory"]["s"])
+    postures = np.array(document["trajectory"]["joint_values"])
+    assert s[0] == 0.0 and s[-1] == 1.0 and np.all(np.diff(s) >= 0)
+    assert postures.shape == (len(s), len(document["joint_names"]))
+    steps = np.diff(postures, axis=0)  # touching links stop, free ones keep closing: monotone
+    assert np.all((steps >= -1e-12).all(axis=0) | (steps <= 1e-12).all(axis=0))
+    np.testing.assert_array_equal(postures[-1], document["final"]["joint_values"])
+    for event in document["events"]:  # every event is a step of the trajectory
+        assert np.any(np.all(postures == np.array(event["joint_values"]), axis=1))
+    panels = len(document["events"]) + 1
+    with Image.open(png) as image:
+        assert image.size == (320 * min(panels, 5), 320 * -(-panels // 5))
+
+
+def test_closing_refuses_a_row_it_does_not_reproduce(tmp_path: Path,
+                                                     small_reference: Path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(small_reference, run)
+    with closing(sqlite3.connect(run / "results.sqlite")) as conn, conn:
+        conn.execute("UPDATE results SET max_unbalanced = max_unbalanced + 1 "
+                     "WHERE design = 0 AND grasp = 0")
+    result = _invoke("closing", run, "--design", 0, "--grasp", 0, "--out", tmp_path / "c.json")
+    assert result.exit_code == 1
+    assert "does not reproduce the stored row" in result.stderr
+    assert "max_unbalanced" in result.stderr and not (tmp_path / "c.json").exists()
+    result = _invoke("closing", run, "--design", 99, "--grasp", 0)
+    assert result.exit_code == 1 and "not in this sweep" in result.stderr

@@ -47,6 +47,10 @@ def _register_subcommands() -> None:
 
     app.command("sweep", epilog=SWEEP_EPILOG)(sweep)
     app.command("search", epilog=SEARCH_EPILOG)(search)
+    from underact.cli.closing_cmd import EPILOG as CLOSING_EPILOG
+    from underact.cli.closing_cmd import closing
+
+    app.command("closing", epilog=CLOSING_EPILOG)(closing)
     from underact.cli.render_cmd import EPILOG as RENDER_EPILOG
     from underact.cli.render_cmd import render
 

@@ -253,6 +253,13 @@ class SweepStore:
         """Names of a full row: ``("design", "grasp", *value column names)``."""
         return _KEYS + tuple(c.name for c in self.columns)
 
+    def row(self, design: int, grasp: int) -> dict[str, Any] | None:
+        """The stored row (design, grasp) by column name, or None when it is not stored."""
+        names = ", ".join(_quote(n) for n in self.column_names)
+        found = self._conn.execute(f"SELECT {names} FROM results WHERE design = ? AND grasp = ?",
+                                   (int(design), int(grasp))).fetchone()
+        return None if found is None else dict(zip(self.column_names, found, strict=True))
+
     def count(self) -> int:
         """Number of stored rows."""
         return int(self._conn.execute("SELECT COUNT(*) FROM results").fetchone()[0])

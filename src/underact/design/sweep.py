@@ -60,9 +60,10 @@ from underact.model.pose import Pose
 from underact.model.scene import Scene
 from underact.typed import FloatArray
 
-__all__ = ["DESIGNS_PER_TASK", "ApproachPool", "GridAxis", "ObjectSpec", "SweepSpec", "SweepTask",
-           "approach_pool", "design_grid", "evaluate_task", "parse_grid", "result_columns",
-           "row_grasp_id", "row_grasps", "row_is_stable", "sweep_tasks"]
+__all__ = ["DESIGNS_PER_TASK", "RESULT_FIELDS", "ApproachPool", "GridAxis", "ObjectSpec",
+           "SweepSpec", "SweepTask", "approach_pool", "design_grid", "evaluate_task",
+           "missed_outcome", "parse_grid", "result_columns", "row_grasp_id", "row_grasps",
+           "row_is_stable", "row_outcome", "sweep_tasks"]
 
 _CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
 _MAX_AXIS_VALUES = 10_000  # per grid axis: a mistyped step must not exhaust memory
@@ -504,8 +505,7 @@ def _design_outcomes(spec: SweepSpec, scene: Scene, mechanism: TendonMechanism,
                      touches: Sequence[Pose | None]) -> list[tuple[Any, ...]]:
     """One design's row outcomes on a block: closings, then their analyses in one batch."""
     force = spec.closing_force()
-    outcomes: list[tuple[Any, ...]] = [("missed", 0, 0, 0, 0, 0.0, None, force, None)] * len(
-        touches)
+    outcomes: list[tuple[Any, ...]] = [missed_outcome(force)] * len(touches)
     traced, prepared = [], []
     for k, touch in enumerate(touches):
         if touch is None:
@@ -522,7 +522,7 @@ def _design_outcomes(spec: SweepSpec, scene: Scene, mechanism: TendonMechanism,
     closings = analyse_prepared(mechanism.hand, [t for _, t in traced], prepared,
                                 settings=spec.closing)
     for (k, _), closing in zip(traced, closings, strict=True):
-        outcomes[k] = _outcome(closing, force)
+        outcomes[k] = row_outcome(closing, force)
     return outcomes
 
 
@@ -539,8 +539,13 @@ def row_grasps(trace: ClosingTrace, mechanism: TendonMechanism, obj: MeshObject,
         mu=obj.mu, grasp_id=grasp_id)
 
 
-def _outcome(closing: TendonClosing, force: float) -> tuple[Any, ...]:
-    """The row values of one closing (see :func:`result_columns`)."""
+def missed_outcome(force: float) -> tuple[Any, ...]:
+    """The outcome values of a row whose approach touched nothing (``force`` [N])."""
+    return ("missed", 0, 0, 0, 0, 0.0, None, force, None)
+
+
+def row_outcome(closing: TendonClosing, force: float) -> tuple[Any, ...]:
+    """The outcome values of a row (:data:`RESULT_FIELDS` from ``verdict`` on)."""
     final = closing.final
     failed = [r for r in (*closing.event_results, *((final,) if final else ()))
               if r.verdict is Verdict.INDETERMINATE]

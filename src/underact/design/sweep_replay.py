@@ -6,21 +6,28 @@ force. :func:`spec_from_run` rebuilds the spec from it, looking for the hand and
 they were named (relative names: from the current folder, the run folder, then its parent) and
 accepting them only when their fingerprints match; the rebuilt spec's inputs must then equal the
 recorded ones (file locations aside). :func:`replay` re-runs one (design, grasp) row of it and
-returns the closing with the final grasp, so what is shown is what was computed.
+returns the closing with the final grasp, so what is shown is what was computed; with
+``trajectory=True`` the closing also keeps every step, and :func:`closing_document` turns it into
+plain JSON next to the stored row, which :func:`row_differences` checks the re-run against.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from underact.analysis.approach import Approach
 from underact.analysis.closing import TendonClosing, TendonClosingSettings
 from underact.analysis.closing import analyse_prepared as analyse
 from underact.analysis.closing import trace_closing as run_closing
 from underact.design.design_file import DesignParameter, DesignSpace
 from underact.design.sweep import (
+    RESULT_FIELDS,
     GridAxis,
     ObjectSpec,
     SweepSpec,
@@ -28,15 +35,17 @@ from underact.design.sweep import (
     _first_touch,
     _mechanism,
     _scene,
+    missed_outcome,
     row_grasp_id,
     row_grasps,
+    row_outcome,
 )
 from underact.exceptions import InputError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.model.objects import MeshObject
 
-__all__ = ["Replay", "replay", "spec_from_run"]
+__all__ = ["Replay", "closing_document", "replay", "row_differences", "spec_from_run"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -49,6 +58,8 @@ class Replay:
         The design (the base hand with the design's parameters).
     obj
         The object.
+    approach
+        The row's approach (its id names it in results.csv).
     closing
         The closing and its analyses; None when the approach touched nothing.
     grasp
@@ -57,6 +68,7 @@ class Replay:
 
     hand: Hand
     obj: MeshObject
+    approach: Approach
     closing: TendonClosing | None
     grasp: Grasp | None
 
@@ -95,8 +107,11 @@ def spec_from_run(run: Path) -> SweepSpec:
     return spec
 
 
-def replay(spec: SweepSpec, design: int, grasp: int) -> Replay:
+def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False) -> Replay:
     """Re-run row (design, grasp) of ``spec`` (indices as in results.csv).
+
+    ``trajectory``: keep ``(s, θ)`` of every closing step (:attr:`ClosingTrace.trajectory`); the
+    closing and its analyses are the same either way (tested).
 
     Raises
     ------
@@ -117,13 +132,76 @@ def replay(spec: SweepSpec, design: int, grasp: int) -> Replay:
     touch = _first_touch(cache, scene, reach, mechanism, obj, (obj_index, index), approach,
                          spec.closing.touch_distance)
     if touch is None:
-        return Replay(hand=mechanism.hand, obj=obj, closing=None, grasp=None)
-    trace = run_closing(scene, touch, mechanism, force=spec.closing_force(),
-                        settings=spec.closing)
+        return Replay(hand=mechanism.hand, obj=obj, approach=approach, closing=None, grasp=None)
+    settings = dataclasses.replace(spec.closing, record_trajectory=True) if trajectory \
+        else spec.closing
+    trace = run_closing(scene, touch, mechanism, force=spec.closing_force(), settings=settings)
     grasps = row_grasps(trace, mechanism, obj, row_grasp_id(obj, approach, design))
     closing = analyse(mechanism.hand, [trace], [grasps], settings=spec.closing)[0]
     final = grasps[0][-1] if trace.final.contacts else None
-    return Replay(hand=mechanism.hand, obj=obj, closing=closing, grasp=final)
+    return Replay(hand=mechanism.hand, obj=obj, approach=approach, closing=closing,
+                  grasp=final)
+
+
+def row_differences(spec: SweepSpec, again: Replay, row: Mapping[str, Any]) -> list[str]:
+    """The outcome columns of a stored row (by name) that the re-run does not reproduce.
+
+    Compares the values the sweep would store for the re-run (:func:`row_outcome`) with
+    ``row``: reals within 1e-9 relative, the rest exactly; the ``error`` text is not compared.
+    """
+    force = spec.closing_force()
+    values = missed_outcome(force) if again.closing is None else row_outcome(again.closing,
+                                                                             force)
+    wrong = []
+    for (name, kind), value in zip(RESULT_FIELDS[2:], values, strict=True):
+        stored = row[name]
+        if name == "error":
+            continue
+        same = stored == value if kind != "real" or stored is None or value is None else \
+            math.isclose(float(stored), float(value), rel_tol=1e-9, abs_tol=1e-12)
+        if not same:
+            wrong.append(f"{name}: stored {stored!r}, re-run {value!r}")
+    return wrong
+
+
+def closing_document(spec: SweepSpec, design: int, grasp: int, again: Replay,
+                     stored: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Plain-JSON form of a re-run row: its design, the closing step by step, its analyses.
+
+    ``trajectory.s`` is the force fraction of each step and ``trajectory.joint_values`` the
+    posture [rad | m] in ``joint_names`` order (world frame base pose ``base_pose``:
+    position [m], quaternion w, x, y, z); ``events`` are the contact events with the verdict of
+    their analysis (None for a grazing touch without contacts); ``stored_row`` is the row as
+    the sweep stored it.
+    """
+    closing = again.closing
+    document: dict[str, Any] = {
+        "design": design, "design_values": dict(zip(
+            (a.name for a in spec.grid), (float(v) for v in spec.designs[design]), strict=True)),
+        "grasp": grasp, "object": again.obj.name, "approach": again.approach.id,
+        "joint_names": list(again.hand.joint_names),
+        "stored_row": dict(stored) if stored is not None else None}
+    if closing is None:
+        return {**document, "verdict": "missed", "trajectory": None, "events": [], "final": None}
+    trace = closing.trace
+    verdicts = iter(r.verdict.value for r in closing.event_results)
+    trajectory = None if trace.trajectory is None else {
+        "s": trace.trajectory[0].tolist(), "joint_values": trace.trajectory[1].tolist()}
+    return {**document,
+            "verdict": closing.final.verdict.value if closing.final is not None else "open",
+            "stable_throughout": closing.stable_throughout, "slipped": closing.slipped,
+            "max_unbalanced": closing.max_unbalanced,
+            "base_pose": {"position": trace.base_pose.position.tolist(),
+                          "quaternion": trace.base_pose.quaternion.tolist()},
+            "trajectory": trajectory,
+            "events": [{"s": e.ramp, "touched": list(e.touched), "contacts": len(e.contacts),
+                        "joint_values": e.joint_values.tolist(),
+                        "verdict": next(verdicts) if e.contacts else None}
+                       for e in trace.events],
+            "final": {"s": trace.final.ramp, "contacts": len(trace.final.contacts),
+                      "joint_values": trace.final.joint_values.tolist(),
+                      "residual_norm": None if closing.final is None
+                      else closing.final.residual_norm}}
 
 
 def _candidates(run: Path, source: str) -> list[Path]:
