@@ -371,6 +371,14 @@ def test_closing_reruns_a_row_and_writes_its_trajectory(tmp_path: Path,
     panels = len(document["events"]) + 1
     with Image.open(png) as image:
         assert image.size == (320 * min(panels, 5), 320 * -(-panels // 5))
+    with closing(_connect_read_only(small_reference / "results.sqlite")) as conn:
+        slip = conn.execute("SELECT design, grasp FROM results WHERE verdict = 'slip' AND "
+                            "final_residual IS NULL").fetchone()
+    assert slip is not None  # a slip has no residual: NaN, stored as NULL, must still match
+    result = _ok(_invoke("closing", small_reference, "--design", slip[0], "--grasp", slip[1],
+                         "--out", tmp_path / "slip.json"))
+    assert "slip (reproduces the stored row)" in result.stdout
+    assert json.loads((tmp_path / "slip.json").read_text())["final"]["residual_norm"] is None
 
 
 def test_closing_refuses_a_row_it_does_not_reproduce(tmp_path: Path,

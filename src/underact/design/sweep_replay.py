@@ -147,7 +147,8 @@ def row_differences(spec: SweepSpec, again: Replay, row: Mapping[str, Any]) -> l
     """The outcome columns of a stored row (by name) that the re-run does not reproduce.
 
     Compares the values the sweep would store for the re-run (:func:`row_outcome`) with
-    ``row``: reals within 1e-9 relative, the rest exactly; the ``error`` text is not compared.
+    ``row``: reals within 1e-9 relative (NaN is stored as NULL: None), the rest exactly; the
+    ``error`` text is not compared.
     """
     force = spec.closing_force()
     values = missed_outcome(force) if again.closing is None else row_outcome(again.closing,
@@ -157,6 +158,8 @@ def row_differences(spec: SweepSpec, again: Replay, row: Mapping[str, Any]) -> l
         stored = row[name]
         if name == "error":
             continue
+        if kind == "real" and value is not None and math.isnan(float(value)):
+            value = None
         same = stored == value if kind != "real" or stored is None or value is None else \
             math.isclose(float(stored), float(value), rel_tol=1e-9, abs_tol=1e-12)
         if not same:
@@ -171,8 +174,8 @@ def closing_document(spec: SweepSpec, design: int, grasp: int, again: Replay,
     ``trajectory.s`` is the force fraction of each step and ``trajectory.joint_values`` the
     posture [rad | m] in ``joint_names`` order (world frame base pose ``base_pose``:
     position [m], quaternion w, x, y, z); ``events`` are the contact events with the verdict of
-    their analysis (None for a grazing touch without contacts); ``stored_row`` is the row as
-    the sweep stored it.
+    their analysis (None for a grazing touch without contacts); ``final.residual_norm`` [N] is
+    None for a slip (no residual); ``stored_row`` is the row as the sweep stored it.
     """
     closing = again.closing
     document: dict[str, Any] = {
@@ -200,8 +203,13 @@ def closing_document(spec: SweepSpec, design: int, grasp: int, again: Replay,
                        for e in trace.events],
             "final": {"s": trace.final.ramp, "contacts": len(trace.final.contacts),
                       "joint_values": trace.final.joint_values.tolist(),
-                      "residual_norm": None if closing.final is None
-                      else closing.final.residual_norm}}
+                      "residual_norm": _real_or_none(closing.final.residual_norm)
+                      if closing.final is not None else None}}
+
+
+def _real_or_none(value: float) -> float | None:
+    """JSON has no NaN: a residual a slip does not have is None."""
+    return None if math.isnan(value) else float(value)
 
 
 def _candidates(run: Path, source: str) -> list[Path]:

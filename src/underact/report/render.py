@@ -66,6 +66,7 @@ _SEGMENTS = 16  # facets around a revolved primitive's axis
 _ARC = 5  # profile points per quarter circle
 _HAND_ALPHA, _OBJECT_ALPHA = 0.85, 0.3
 _PANEL_PX, _PANEL_COLUMNS = 320, 5
+_HAND_FOCUS = 1.3  # closing panels: a cube 1.3 × the hand's largest extent, around the hand
 _POOL_PX = (1200, 480)
 _VIEW = (20.0, -60.0)  # (elevation, azimuth) [deg]
 
@@ -386,16 +387,30 @@ def _draw_arrows(axes: Axes3D, tails: FloatArray, tips: FloatArray, colour: str,
                     zorder=6)
 
 
-def _bounds(surfaces: Sequence[Surface], *points: FloatArray) -> FloatArray:
-    """(2, 3) [m]: low and high corners of a cube around everything drawn (5 % margin)."""
+def _bounds(surfaces: Sequence[Surface], *points: FloatArray, scale: float = 1.1) -> FloatArray:
+    """(2, 3) [m]: low and high corners of a cube around everything given.
+
+    The cube is ``scale`` × the largest extent wide (default: a 5 % margin each side).
+    """
     clouds = [s.triangles.reshape(-1, 3) for s in surfaces]
     clouds += [np.asarray(p, dtype=float).reshape(-1, 3) for p in points]
     every = np.concatenate(clouds) if clouds else np.zeros((1, 3))
     every = every[np.all(np.isfinite(every), axis=1)]
     low, high = every.min(axis=0), every.max(axis=0)
-    half = 0.55 * max(float(np.max(high - low)), 1e-3)
+    half = 0.5 * scale * max(float(np.max(high - low)), 1e-3)
     centre = 0.5 * (low + high)
     return np.stack((centre - half, centre + half))
+
+
+def _cropped(surfaces: Sequence[Surface], bounds: FloatArray) -> list[Surface]:
+    """The surfaces without their triangles that have no corner inside ``bounds`` (2, 3)."""
+    kept = []
+    for surface in surfaces:
+        inside = np.all((surface.triangles >= bounds[0]) & (surface.triangles <= bounds[1]),
+                        axis=2).any(axis=1)
+        if inside.any():
+            kept.append(Surface(triangles=surface.triangles[inside], rgba=surface.rgba))
+    return kept
 
 
 def _set_bounds(axes: Axes3D, bounds: FloatArray, fontsize: float = 10.0) -> None:
@@ -408,6 +423,11 @@ def _set_bounds(axes: Axes3D, bounds: FloatArray, fontsize: float = 10.0) -> Non
                             strict=True):
         setter(f"{name} [m]", fontsize=fontsize)
     axes.tick_params(labelsize=0.8 * fontsize)
+    if fontsize < 8:  # small panels: fewer ticks, or their labels run into each other
+        from matplotlib.ticker import MaxNLocator
+
+        for axis in (axes.xaxis, axes.yaxis, axes.zaxis):
+            axis.set_major_locator(MaxNLocator(4))
 
 
 def _save(figure: Figure, path: str | Path) -> None:
@@ -506,7 +526,9 @@ def plot_closing_snapshots(hand: Hand, scene_parts: Sequence[CollisionPart],
 
     Each panel shows the hand at the snapshot's joint values (base at ``trace.base_pose``), the
     object parts, and the contacts detected there (points and normals, world frame), and is
-    titled with its force fraction s. All panels share one view and one cube of axis limits.
+    titled with its force fraction s. All panels share one view and one cube of axis limits,
+    centred on the hand (object triangles wholly outside it are left out, so a large object
+    does not shrink the hand to a few pixels).
     The PNG is 320 px per panel column (up to 5 columns) by 320 px per row.
 
     Parameters
@@ -532,9 +554,9 @@ def plot_closing_snapshots(hand: Hand, scene_parts: Sequence[CollisionPart],
     labels.append(f"final: {trace.final.ramp:.0%} force")
     columns = min(len(snapshots), _PANEL_COLUMNS)
     rows = math.ceil(len(snapshots) / columns)
-    parts = compute_part_surfaces(scene_parts)
     hands = [compute_hand_surfaces(hand, s.joint_values, trace.base_pose) for s in snapshots]
-    bounds = _bounds([*parts, *(s for h in hands for s in h)])
+    bounds = _bounds([s for h in hands for s in h], scale=_HAND_FOCUS)
+    parts = _cropped(compute_part_surfaces(scene_parts), bounds)
     figure = _new_figure((_PANEL_PX * columns, _PANEL_PX * rows))
     rho = float(np.max(bounds[1] - bounds[0])) / 4
     for index, (snapshot, surfaces) in enumerate(zip(snapshots, hands, strict=True)):
