@@ -394,3 +394,40 @@ def test_closing_refuses_a_row_it_does_not_reproduce(tmp_path: Path,
     assert "max_unbalanced" in result.stderr and not (tmp_path / "c.json").exists()
     result = _invoke("closing", run, "--design", 99, "--grasp", 0)
     assert result.exit_code == 1 and "not in this sweep" in result.stderr
+
+
+def test_view_of_a_sweep_run_shows_one_designs_rows_as_they_were_computed(
+        small_reference: Path) -> None:
+    pytest.importorskip("viser")
+    import socket
+
+    import numpy as np
+
+    from underact.cli.view_cmd import _sweep_viewer
+    from underact.design.sweep_replay import replay, spec_from_run
+
+    optimum = _summary(small_reference)["scores"]["optimum"]
+    with closing(_connect_read_only(small_reference / "results.sqlite")) as conn:
+        rows = conn.execute("SELECT grasp, verdict FROM results WHERE design = ? AND "
+                            "object = 'mug' ORDER BY grasp", (optimum["index"],)).fetchall()
+    touching = [(g, v) for g, v in rows if v not in ("missed", "open")]
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = int(probe.getsockname()[1])
+    viewer = _sweep_viewer(small_reference, None, "mug", host="127.0.0.1", port=port)
+    try:
+        assert [r.verdict.value for r in viewer.results if r is not None] == [
+            v for _, v in touching]
+        names = [a for a in optimum if a not in ("index", "average")]
+        assert viewer.design_values == tuple(optimum[n] for n in names)
+        trace = viewer.trace_closing()  # from the first shown row's touch, with its design
+        again = replay(spec_from_run(small_reference), optimum["index"], touching[0][0])
+        assert again.closing is not None
+        np.testing.assert_array_equal(trace.final.joint_values,
+                                      again.closing.trace.final.joint_values)
+    finally:
+        viewer.close()
+    result = _invoke("view", small_reference, "--tendon-force", "hand=1")
+    assert result.exit_code == 1 and "leave out --tendon-force" in result.stderr
+    result = _invoke("view", small_reference, "--object", "teapot", "--serve-seconds", "0")
+    assert result.exit_code == 1 and "'teapot' is not in this sweep" in result.stderr

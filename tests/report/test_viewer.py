@@ -278,3 +278,15 @@ def test_cli_names_a_bad_design_file(tmp_path: Path) -> None:
                                       "--serve-seconds", "0"])
     assert result.exit_code == 1
     assert "design.toml: parameter 'arm'" in result.stderr and "no_such_joint" in result.stderr
+
+
+def test_the_opening_view_frames_the_first_grasp(viewer: PoolViewer) -> None:
+    assert viewer.drawing is not None
+    corners = np.concatenate([s.triangles.reshape(-1, 3)
+                              for s in (*viewer.drawing.hand, *viewer.drawing.object)])
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    size = float(np.max(high - low))
+    camera = viewer.server.initial_camera
+    np.testing.assert_allclose(camera.look_at, 0.5 * (low + high), atol=1e-12)
+    assert np.linalg.norm(camera.position - camera.look_at) == pytest.approx(2 * size)
+    assert camera.near < 0.05 * size  # nothing of a centimetre-scale hand is clipped

@@ -1,6 +1,8 @@
-"""``underact view``: browse a grasp file in the browser (viser), one grasp at a time.
+"""``underact view``: browse grasps in the browser (viser), one at a time.
 
-Register with ``app.command("view", epilog=EPILOG)(view)``.
+Two sources: a hand with a grasp or pool file, or the folder of a sweep run (its rows of one
+design on one object, re-run from the recorded inputs). Register with
+``app.command("view", epilog=EPILOG)(view)``.
 """
 
 from __future__ import annotations
@@ -12,12 +14,14 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.console import Console
 
-from underact.cli.common import HandArgument, guard
+from underact.cli.common import guard
 from underact.cli.render_cmd import BoundsOption, TendonForce, TotalOption
+from underact.exceptions import InputError
 
 if TYPE_CHECKING:
     from underact.model.collision import CollisionPart
     from underact.model.grasp import Grasp
+    from underact.report.viewer import PoolViewer
 
 __all__ = ["EPILOG", "view"]
 
@@ -29,16 +33,21 @@ EPILOG = (
     "actuation option the grasps are shown as geometry; with --tendon-force, --total-tension "
     "or --tension-bounds every grasp is analysed first and coloured by its verdict. With "
     "--design DESIGN.toml the panel has a slider per design parameter and closes the hand again "
-    "with the values you set, to see how a design changes its shape and its closing. Needs the "
-    "'view' extra: pip install 'underact\\[view]'. "
-    "Example: underact view hand.xml pool.json --tendon-force hand=20"
+    "with the values you set, to see how a design changes its shape and its closing. Given the "
+    "folder of a sweep run instead, it re-runs one design's rows on one object (--sweep-design, "
+    "default the optimum; --object, default the first) and shows their final grasps coloured "
+    "by verdict, with the run's design parameters as sliders. Needs the 'view' extra: "
+    "pip install 'underact\\[view]'. Examples: underact view hand.xml pool.json "
+    "--tendon-force hand=20;  underact view runs/sdm --object mug"
 )
 
 
 def view(
-    hand_file: HandArgument,
-    grasps_file: Annotated[Path, typer.Argument(metavar="GRASPS.json",
-                                                help="Grasp or pool file (docs/grasp-file.md).")],
+    target: Annotated[Path, typer.Argument(
+        metavar="HAND.xml|RUN", help="MJCF (or URDF) hand, or the folder of a sweep run.")],
+    grasps_file: Annotated[Path | None, typer.Argument(
+        metavar="[GRASPS.json]", help="Grasp or pool file (docs/grasp-file.md), with a HAND.xml.",
+        show_default=False)] = None,
     tendon_force: TendonForce = None,
     total_tension: TotalOption = None,
     tension_bounds: BoundsOption = None,
@@ -52,57 +61,126 @@ def view(
         metavar="DESIGN.toml",
         help="Design space of the hand, as for sweep and optimize: one slider per parameter, "
              "for closing the hand with other moment arms or stiffnesses.")] = None,
+    sweep_design: Annotated[int | None, typer.Option(
+        "--sweep-design", min=0, help="RUN: the design index (results.csv) whose rows to show; "
+                                      "default the optimum.")] = None,
+    sweep_object: Annotated[str | None, typer.Option(
+        "--object", help="RUN: the object whose approaches to show; default the first.")] = None,
     serve_seconds: Annotated[float | None, typer.Option(
         "--serve-seconds", min=0.0,
         help="Stop after this many seconds instead of at Ctrl-C (scripts, tests).")] = None,
 ) -> None:
-    """Browse the grasps of GRASPS.json on HAND.xml in a 3-D browser viewer.
+    """Browse the grasps of GRASPS.json on HAND.xml, or of a sweep run, in a 3-D browser viewer.
 
     Example: underact view hand.xml pool.json --tendon-force hand=20
     """
     def run() -> int:
-        from underact.analysis.equilibrium import analyze_grasps
-        from underact.cli.options import parse_actuation
-        from underact.cli.render import progress_bar
-        from underact.cli.render_cmd import object_parts_of
-        from underact.design.design_file import load_design
-        from underact.model.grasp_file import load_grasps
-        from underact.model.hand import Hand
-        from underact.report.viewer import PoolViewer
-
-        grasp_set = load_grasps(grasps_file)
-        hand = Hand.from_file(hand_file)
-        results = None
-        if tendon_force or total_tension is not None or tension_bounds:
-            actuation = parse_actuation(tendon_forces=tendon_force or [],
-                                        total_tension=total_tension,
-                                        tension_bounds=tension_bounds or [])
-            with progress_bar(len(grasp_set.grasps), "analysing") as advance:
-                results = analyze_grasps(hand, grasp_set.grasps, actuation=actuation,
-                                         backend=backend, on_failure="record",
-                                         progress=lambda _: advance())
-        parts: dict[str, tuple[CollisionPart, ...] | None] = {}
-
-        def object_parts(grasp: Grasp) -> tuple[CollisionPart, ...] | None:
-            if grasp.object.name not in parts:  # one object, many grasps: read it once
-                parts[grasp.object.name] = object_parts_of(grasp_set, grasp)
-            return parts[grasp.object.name]
-
-        viewer = PoolViewer(hand, grasp_set.grasps, results=results, object_parts=object_parts,
-                            host=host, port=port,
-                            design=load_design(design) if design is not None else None)
-        stderr = Console(stderr=True, highlight=False)
-        stderr.print(f"viewer: {viewer.url}  ({len(grasp_set.grasps)} grasps; Ctrl-C stops)",
-                     markup=False)
-        try:
-            if serve_seconds is None:
-                while True:
-                    time.sleep(3600)
-            time.sleep(serve_seconds)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            viewer.close()
+        if target.is_dir():
+            given = [name for name, value in (
+                ("GRASPS.json", grasps_file), ("--tendon-force", tendon_force),
+                ("--total-tension", total_tension), ("--tension-bounds", tension_bounds),
+                ("--design", design)) if value]
+            if given:
+                raise InputError(f"{target}: a sweep run brings its own grasps, forces and "
+                                 f"design space; leave out {', '.join(given)}")
+            viewer = _sweep_viewer(target, sweep_design, sweep_object, host=host, port=port)
+        else:
+            if grasps_file is None:
+                raise InputError(f"{target}: give the GRASPS.json to view with this hand (or "
+                                 "the folder of a sweep run instead of a hand)")
+            if sweep_design is not None or sweep_object is not None:
+                raise InputError("--sweep-design and --object are for sweep run folders")
+            viewer = _file_viewer(target, grasps_file, tendon_force, total_tension,
+                                  tension_bounds, backend, design, host=host, port=port)
+        _serve(viewer, serve_seconds)
         return 0
 
     guard(run)
+
+
+def _file_viewer(hand_file: Path, grasps_file: Path, tendon_force: list[str] | None,
+                 total_tension: float | None, tension_bounds: list[str] | None, backend: str,
+                 design: Path | None, *, host: str, port: int) -> PoolViewer:
+    from underact.analysis.equilibrium import analyze_grasps
+    from underact.cli.options import parse_actuation
+    from underact.cli.render import progress_bar
+    from underact.cli.render_cmd import object_parts_of
+    from underact.design.design_file import load_design
+    from underact.model.grasp_file import load_grasps
+    from underact.model.hand import Hand
+    from underact.report.viewer import PoolViewer
+
+    grasp_set = load_grasps(grasps_file)
+    hand = Hand.from_file(hand_file)
+    results = None
+    if tendon_force or total_tension is not None or tension_bounds:
+        actuation = parse_actuation(tendon_forces=tendon_force or [],
+                                    total_tension=total_tension,
+                                    tension_bounds=tension_bounds or [])
+        with progress_bar(len(grasp_set.grasps), "analysing") as advance:
+            results = analyze_grasps(hand, grasp_set.grasps, actuation=actuation,
+                                     backend=backend, on_failure="record",
+                                     progress=lambda _: advance())
+    parts: dict[str, tuple[CollisionPart, ...] | None] = {}
+
+    def object_parts(grasp: Grasp) -> tuple[CollisionPart, ...] | None:
+        if grasp.object.name not in parts:  # one object, many grasps: read it once
+            parts[grasp.object.name] = object_parts_of(grasp_set, grasp)
+        return parts[grasp.object.name]
+
+    return PoolViewer(hand, grasp_set.grasps, results=results, object_parts=object_parts,
+                      host=host, port=port,
+                      design=load_design(design) if design is not None else None)
+
+
+def _sweep_viewer(run_folder: Path, design: int | None, obj: str | None, *, host: str,
+                  port: int) -> PoolViewer:
+    """The final grasps of one design's rows on one object, re-run, with the run's sliders."""
+    import json
+
+    from underact.cli.render import progress_bar
+    from underact.design.sweep import grid_space
+    from underact.design.sweep_replay import object_grasps, replay, spec_from_run
+    from underact.report.viewer import PoolViewer
+
+    spec = spec_from_run(run_folder)
+    if design is None:
+        summary = json.loads((run_folder / "summary.json").read_text(encoding="utf-8"))
+        design = int(summary["scores"]["optimum"]["index"])
+    obj = obj if obj is not None else spec.objects[0].load().name
+    grasps = object_grasps(spec, obj)
+    replays = []
+    with progress_bar(len(grasps), f"re-running {obj}") as advance:
+        for grasp in grasps:
+            replays.append((grasp, replay(spec, design, grasp)))
+            advance()
+    shown = [(g, r) for g, r in replays if r.grasp is not None and r.closing is not None]
+    if not shown:
+        raise InputError(f"{run_folder}: no approach of design {design} touches {obj!r} at the "
+                         "end: nothing to show")
+    parts = shown[0][1].obj.collision_parts()
+    space = grid_space(spec)
+    viewer = PoolViewer(spec.hand, [r.grasp for _, r in shown if r.grasp is not None],
+                        results=[r.closing.final for _, r in shown if r.closing is not None],
+                        object_parts=lambda _: parts, host=host, port=port, design=space)
+    values = dict(zip((a.name for a in spec.grid), spec.designs[design], strict=True))
+    viewer.set_design([float(values[p.name]) for p in space.parameters])
+    Console(stderr=True, highlight=False).print(
+        f"sweep {run_folder}: design {design}, {obj}: {len(shown)} of {len(replays)} approaches "
+        "touch at the end", markup=False)
+    return viewer
+
+
+def _serve(viewer: PoolViewer, serve_seconds: float | None) -> None:
+    stderr = Console(stderr=True, highlight=False)
+    stderr.print(f"viewer: {viewer.url}  ({len(viewer.grasps)} grasps; Ctrl-C stops)",
+                 markup=False)
+    try:
+        if serve_seconds is None:
+            while True:
+                time.sleep(3600)
+        time.sleep(serve_seconds)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.close()

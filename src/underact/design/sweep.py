@@ -28,7 +28,7 @@ import itertools
 import math
 import re
 import threading
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -61,7 +61,7 @@ from underact.model.scene import Scene
 from underact.typed import FloatArray
 
 __all__ = ["DESIGNS_PER_TASK", "RESULT_FIELDS", "ApproachPool", "GridAxis", "ObjectSpec",
-           "SweepSpec", "SweepTask", "approach_pool", "design_grid", "evaluate_task",
+           "SweepSpec", "SweepTask", "approach_pool", "design_grid", "evaluate_task", "grid_space",
            "missed_outcome", "parse_grid", "result_columns", "row_grasp_id", "row_grasps",
            "row_is_stable", "row_outcome", "sweep_tasks"]
 
@@ -581,10 +581,21 @@ def _mechanism(cache: _WorkerCache, spec: SweepSpec,
     return cache.designs[names, design]
 
 
+def grid_space(spec: SweepSpec) -> DesignSpace:
+    """The parameters of the spec's design space that its grid sets, in design-file order."""
+    names = {a.name for a in spec.grid}
+    return _gridded(spec.space, names)
+
+
+def _gridded(space: DesignSpace, names: Iterable[str]) -> DesignSpace:
+    kept = set(names)
+    return DesignSpace(parameters=tuple(p for p in space.parameters if p.name in kept),
+                       equalities=(), tendon_force=space.tendon_force, source=space.source)
+
+
 def _grid_variant(hand: Hand, space: DesignSpace, values: Mapping[str, float]) -> Hand:
     """``hand`` with the grid's parameters set (the others keep the MJCF values)."""
-    gridded = DesignSpace(parameters=tuple(p for p in space.parameters if p.name in values),
-                          equalities=(), tendon_force=space.tendon_force, source=space.source)
+    gridded = _gridded(space, values)
     return design_variant(hand, gridded, [values[p.name] for p in gridded.parameters])
 
 

@@ -40,12 +40,13 @@ from underact.design.sweep import (
     row_grasps,
     row_outcome,
 )
-from underact.exceptions import InputError
+from underact.exceptions import InputError, format_choices
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.model.objects import MeshObject
 
-__all__ = ["Replay", "closing_document", "replay", "row_differences", "spec_from_run"]
+__all__ = ["Replay", "closing_document", "object_grasps", "replay", "row_differences",
+           "spec_from_run"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -141,6 +142,22 @@ def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False
     final = grasps[0][-1] if trace.final.contacts else None
     return Replay(hand=mechanism.hand, obj=obj, approach=approach, closing=closing,
                   grasp=final)
+
+
+def object_grasps(spec: SweepSpec, obj: str) -> range:
+    """The grasp indices (results.csv) of object ``obj`` (by name) in the sweep.
+
+    Raises
+    ------
+    InputError
+        An object the sweep does not have.
+    """
+    cache = _cache(spec)
+    names = [o.name for o in cache.objects]
+    if obj not in names:
+        raise InputError(f"object {obj!r} is not in this sweep; {format_choices(names)}")
+    index = names.index(obj)
+    return range(int(cache.pool.offsets[index]), int(cache.pool.offsets[index + 1]))
 
 
 def row_differences(spec: SweepSpec, again: Replay, row: Mapping[str, Any]) -> list[str]:

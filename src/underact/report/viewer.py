@@ -54,6 +54,8 @@ if TYPE_CHECKING:
 
 __all__ = ["DEFAULT_HOST", "GraspDrawing", "PoolViewer", "grasp_drawing", "surface_mesh"]
 
+_VIEW_DIRECTION = np.array([1.0, -1.0, 0.8]) / np.linalg.norm([1.0, -1.0, 0.8])  # from the scene
+
 DEFAULT_HOST = "127.0.0.1"
 NORMAL_LENGTH_RHO = 0.4  # normal line length / ρ (as the static pictures)
 _GEOMETRY_COLOUR = (90, 110, 140)  # contacts and cones of a grasp without a result
@@ -233,6 +235,7 @@ class PoolViewer:
         self._handles: dict[str, Any] = {}
         self._controls()
         self.show(0)
+        self._frame_camera()
 
     # ------------------------------------------------------------------ state
     @property
@@ -418,6 +421,18 @@ class PoolViewer:
             lambda _: self.scrub(int(self._gui["closing step"].value)))
         for name in ("forces", "cones", "object"):
             self._gui[name].on_update(lambda _: self._apply_visibility())
+
+    def _frame_camera(self) -> None:
+        """Aim the opening view (and Reset View) at the first grasp, from 2 × its size away."""
+        assert self.drawing is not None
+        corners = [s.triangles.reshape(-1, 3) for s in (*self.drawing.hand, *self.drawing.object)]
+        points = np.concatenate(corners) if corners else np.zeros((1, 3))
+        low, high = points.min(axis=0), points.max(axis=0)
+        centre, size = 0.5 * (low + high), max(float(np.max(high - low)), 1e-3)
+        camera = self.server.initial_camera
+        camera.look_at = centre
+        camera.position = centre + 2.0 * size * _VIEW_DIRECTION
+        camera.near = size / 100
 
     def _on_design(self) -> None:
         assert self.design is not None
