@@ -250,6 +250,10 @@ def test_design_sliders_close_the_hand_as_the_mjcf_built_with_those_values() -> 
         assert not np.allclose(before.final.joint_values, shown.trace.final.joint_values)
         with pytest.raises(InputError, match="'torque_ratio' = 1.5 is outside"):
             shown.set_design([1.5, 0.5])
+        shown.show(0)  # the panel's button: the sliders' values, then a closing traced
+        shown._gui["design/torque_ratio"].value = 0.8
+        shown._on_design()
+        assert shown.design_values == (0.8, 1.0) and shown.trace is not None
     finally:
         shown.close()
     plain = PoolViewer(hand, [grasp], port=free_port())
