@@ -403,14 +403,18 @@ def test_view_of_a_sweep_run_shows_one_designs_rows_as_they_were_computed(
 
     import numpy as np
 
-    from underact.cli.view_cmd import _sweep_viewer
+    from underact.cli.view_cmd import _sweep_viewer, _switch_object
     from underact.design.sweep_replay import replay, spec_from_run
 
     optimum = _summary(small_reference)["scores"]["optimum"]
-    with closing(_connect_read_only(small_reference / "results.sqlite")) as conn:
-        rows = conn.execute("SELECT grasp, verdict FROM results WHERE design = ? AND "
-                            "object = 'mug' ORDER BY grasp", (optimum["index"],)).fetchall()
-    touching = [(g, v) for g, v in rows if v not in ("missed", "open")]
+
+    def stored(obj: str) -> list[tuple[int, str]]:
+        with closing(_connect_read_only(small_reference / "results.sqlite")) as conn:
+            rows = conn.execute("SELECT grasp, verdict FROM results WHERE design = ? AND "
+                                "object = ? ORDER BY grasp", (optimum["index"], obj)).fetchall()
+        return [(g, v) for g, v in rows if v not in ("missed", "open")]
+
+    touching = stored("mug")
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         port = int(probe.getsockname()[1])
@@ -425,6 +429,20 @@ def test_view_of_a_sweep_run_shows_one_designs_rows_as_they_were_computed(
         assert again.closing is not None
         np.testing.assert_array_equal(trace.final.joint_values,
                                       again.closing.trace.final.joint_values)
+
+        class Status:
+            content = ""
+
+        status = Status()
+        _switch_object(viewer, spec_from_run(small_reference), optimum["index"], "glass", status)
+        assert [r.verdict.value for r in viewer.results if r is not None] == [
+            v for _, v in stored("glass")]
+        assert viewer.trace is None and viewer.shown == tuple(range(len(viewer.grasps)))
+        assert status.content.startswith("glass: ")
+        _switch_object(viewer, spec_from_run(small_reference), optimum["index"], "teapot",
+                       status)
+        assert "'teapot' is not in this sweep" in status.content  # and the glass stays
+        assert len(viewer.grasps) == len(stored("glass"))
     finally:
         viewer.close()
     result = _invoke("view", small_reference, "--tendon-force", "hand=1")

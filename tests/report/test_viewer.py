@@ -294,3 +294,16 @@ def test_the_opening_view_frames_the_first_grasp(viewer: PoolViewer) -> None:
     np.testing.assert_allclose(camera.look_at, 0.5 * (low + high), atol=1e-12)
     assert np.linalg.norm(camera.position - camera.look_at) == pytest.approx(2 * size)
     assert camera.near < 0.05 * size  # nothing of a centimetre-scale hand is clipped
+
+
+def test_set_grasps_swaps_the_browsed_set(viewer: PoolViewer, demo: tuple[Hand, list[Grasp]],
+                                          results: list[EquilibriumResult]) -> None:
+    grasps = demo[1]
+    viewer.set_grasps(grasps[1:], results=results[1:])
+    assert viewer.grasps == tuple(grasps[1:]) and viewer.shown == (0, 1)
+    assert f"{len(grasps) - 1} grasps" in viewer._gui["summary"].content
+    assert tuple(viewer._gui["verdict"].options) == viewer.verdicts
+    with pytest.raises(InputError, match="no grasps"):
+        viewer.set_grasps([])
+    with pytest.raises(InputError, match="1 results for 2 grasps"):
+        viewer.set_grasps(grasps[1:], results=results[:1])

@@ -8,8 +8,9 @@ design on one object, re-run from the recorded inputs). Register with
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -19,6 +20,8 @@ from underact.cli.render_cmd import BoundsOption, TendonForce, TotalOption
 from underact.exceptions import InputError
 
 if TYPE_CHECKING:
+    from underact.analysis.result import EquilibriumResult
+    from underact.design.sweep import SweepSpec
     from underact.model.collision import CollisionPart
     from underact.model.grasp import Grasp
     from underact.report.viewer import PoolViewer
@@ -135,40 +138,80 @@ def _file_viewer(hand_file: Path, grasps_file: Path, tendon_force: list[str] | N
 
 def _sweep_viewer(run_folder: Path, design: int | None, obj: str | None, *, host: str,
                   port: int) -> PoolViewer:
-    """The final grasps of one design's rows on one object, re-run, with the run's sliders."""
+    """The final grasps of one design's rows on one object, re-run, with the run's sliders.
+
+    With several objects the panel gets an ``object`` choice that re-runs another one.
+    """
     import json
 
-    from underact.cli.render import progress_bar
     from underact.design.sweep import grid_space
-    from underact.design.sweep_replay import object_grasps, replay, spec_from_run
+    from underact.design.sweep_replay import object_names, spec_from_run
     from underact.report.viewer import PoolViewer
 
     spec = spec_from_run(run_folder)
     if design is None:
         summary = json.loads((run_folder / "summary.json").read_text(encoding="utf-8"))
         design = int(summary["scores"]["optimum"]["index"])
-    obj = obj if obj is not None else spec.objects[0].load().name
-    grasps = object_grasps(spec, obj)
-    replays = []
-    with progress_bar(len(grasps), f"re-running {obj}") as advance:
-        for grasp in grasps:
-            replays.append((grasp, replay(spec, design, grasp)))
-            advance()
-    shown = [(g, r) for g, r in replays if r.grasp is not None and r.closing is not None]
-    if not shown:
-        raise InputError(f"{run_folder}: no approach of design {design} touches {obj!r} at the "
-                         "end: nothing to show")
-    parts = shown[0][1].obj.collision_parts()
+    names = object_names(spec)
+    obj = obj if obj is not None else names[0]
+    rows = _SweepRows.of(spec, design, obj, progress=True)
     space = grid_space(spec)
-    viewer = PoolViewer(spec.hand, [r.grasp for _, r in shown if r.grasp is not None],
-                        results=[r.closing.final for _, r in shown if r.closing is not None],
-                        object_parts=lambda _: parts, host=host, port=port, design=space)
+    viewer = PoolViewer(spec.hand, rows.grasps, results=rows.results,
+                        object_parts=lambda _: rows.parts, host=host, port=port, design=space)
     values = dict(zip((a.name for a in spec.grid), spec.designs[design], strict=True))
     viewer.set_design([float(values[p.name]) for p in space.parameters])
-    Console(stderr=True, highlight=False).print(
-        f"sweep {run_folder}: design {design}, {obj}: {len(shown)} of {len(replays)} approaches "
-        "touch at the end", markup=False)
+    Console(stderr=True, highlight=False).print(f"sweep {run_folder}: design {design}, "
+                                                f"{rows.summary}", markup=False)
+    if len(names) > 1:
+        gui = viewer.server.gui
+        choice = gui.add_dropdown("object", names, initial_value=obj)
+        status = gui.add_markdown(rows.summary)
+        choice.on_update(lambda _: _switch_object(viewer, spec, design, str(choice.value),
+                                                  status))
     return viewer
+
+
+@dataclass(frozen=True, slots=True)
+class _SweepRows:
+    """The rows of one design on one object that touch at the end, re-run."""
+
+    grasps: list[Grasp]
+    results: list[EquilibriumResult | None]
+    parts: tuple[CollisionPart, ...]
+    summary: str
+
+    @classmethod
+    def of(cls, spec: SweepSpec, design: int, obj: str, *, progress: bool) -> _SweepRows:
+        from underact.cli.render import progress_bar
+        from underact.design.sweep_replay import object_grasps, replay
+
+        indices = object_grasps(spec, obj)
+        replays = []
+        with progress_bar(len(indices) if progress else 0, f"re-running {obj}") as advance:
+            for grasp in indices:
+                replays.append(replay(spec, design, grasp))
+                advance()
+        shown = [r for r in replays if r.grasp is not None and r.closing is not None]
+        if not shown:
+            raise InputError(f"no approach of design {design} touches {obj!r} at the end: "
+                             "nothing to show")
+        return cls([r.grasp for r in shown if r.grasp is not None],
+                   [r.closing.final for r in shown if r.closing is not None],
+                   tuple(shown[0].obj.collision_parts()),
+                   f"{obj}: {len(shown)} of {len(replays)} approaches touch at the end")
+
+
+def _switch_object(viewer: PoolViewer, spec: SweepSpec, design: int, obj: str,
+                   status: Any) -> None:
+    """Re-run ``obj``'s rows and browse them (the panel's object choice)."""
+    status.content = f"re-running {obj}…"
+    try:
+        rows = _SweepRows.of(spec, design, obj, progress=False)
+    except InputError as err:
+        status.content = str(err)
+        return
+    viewer.set_grasps(rows.grasps, results=rows.results, object_parts=lambda _: rows.parts)
+    status.content = rows.summary
 
 
 def _serve(viewer: PoolViewer, serve_seconds: float | None) -> None:

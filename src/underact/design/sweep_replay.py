@@ -45,8 +45,8 @@ from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.model.objects import MeshObject
 
-__all__ = ["Replay", "closing_document", "object_grasps", "replay", "row_differences",
-           "spec_from_run"]
+__all__ = ["Replay", "closing_document", "object_grasps", "object_names", "replay",
+           "row_differences", "spec_from_run"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -144,6 +144,11 @@ def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False
                   grasp=final)
 
 
+def object_names(spec: SweepSpec) -> tuple[str, ...]:
+    """The sweep's objects by name, in pool order."""
+    return tuple(o.name for o in _cache(spec).objects)
+
+
 def object_grasps(spec: SweepSpec, obj: str) -> range:
     """The grasp indices (results.csv) of object ``obj`` (by name) in the sweep.
 
@@ -153,7 +158,7 @@ def object_grasps(spec: SweepSpec, obj: str) -> range:
         An object the sweep does not have.
     """
     cache = _cache(spec)
-    names = [o.name for o in cache.objects]
+    names = list(object_names(spec))
     if obj not in names:
         raise InputError(f"object {obj!r} is not in this sweep; {format_choices(names)}")
     index = names.index(obj)

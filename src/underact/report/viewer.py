@@ -297,6 +297,29 @@ class PoolViewer:
         self._gui["closing step"].disabled = True
         self._gui["events"].content = ""
 
+    def set_grasps(self, grasps: Sequence[Grasp], *,
+                   results: Sequence[EquilibriumResult | None] | None = None,
+                   object_parts: Callable[[Grasp], Sequence[CollisionPart] | None] | None = None,
+                   ) -> None:
+        """Browse other grasps (of the same hand) from now on; shows the first of them.
+
+        Raises
+        ------
+        InputError
+            No grasps, or results that do not match them.
+        """
+        if not grasps:
+            raise InputError("nothing to view: no grasps")
+        shown = tuple(results) if results is not None else (None,) * len(grasps)
+        if len(shown) != len(grasps):
+            raise InputError(f"{len(shown)} results for {len(grasps)} grasps")
+        self.grasps, self.results = tuple(grasps), shown
+        self._parts = object_parts or (lambda grasp: None)
+        with self.server.atomic():
+            self._gui["summary"].content = self._summary_text()
+            self._gui["verdict"].options = self.verdicts
+        self.filter(_ALL)
+
     def set_design(self, values: Sequence[float]) -> None:
         """Close with the design's parameters at ``values`` (file order) from now on.
 
@@ -385,13 +408,16 @@ class PoolViewer:
         self.server.stop()
 
     # ------------------------------------------------------------------ drawing
-    def _controls(self) -> None:
-        gui = self.server.gui
+    def _summary_text(self) -> str:
         counts = {v: sum(_verdict_label(r) == v for r in self.results)
                   for v in self.verdicts[1:]}
-        gui.add_markdown(f"**underact** — {len(self.grasps)} grasps: "
-                         + ", ".join(f"{n} {v}" for v, n in counts.items()))
-        self._gui: dict[str, Any] = {
+        return (f"**underact** — {len(self.grasps)} grasps: "
+                + ", ".join(f"{n} {v}" for v, n in counts.items()))
+
+    def _controls(self) -> None:
+        gui = self.server.gui
+        self._gui: dict[str, Any] = {"summary": gui.add_markdown(self._summary_text())}
+        self._gui |= {
             "verdict": gui.add_dropdown("verdict", self.verdicts, initial_value=_ALL),
             "grasp": gui.add_slider("grasp", 0, max(len(self.grasps) - 1, 1), 1, 0,
                                     disabled=len(self.grasps) < 2),
