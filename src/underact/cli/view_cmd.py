@@ -82,7 +82,7 @@ def view(
             given = [name for name, value in (
                 ("GRASPS.json", grasps_file), ("--tendon-force", tendon_force),
                 ("--total-tension", total_tension), ("--tension-bounds", tension_bounds),
-                ("--design", design)) if value]
+                ("--design", design)) if value is not None and value != []]
             if given:
                 raise InputError(f"{target}: a sweep run brings its own grasps, forces and "
                                  f"design space; leave out {', '.join(given)}")
