@@ -85,15 +85,21 @@ def _reference(kind: str, designs: int, approaches: int) -> float:
     return time.perf_counter() - start
 
 
+def _studies(designs: int, approaches: int) -> tuple[Any, Any]:
+    """The timed sweep's spec and the warm-up's (one design, the same pool)."""
+    from underact.design.sweep_builtin import builtin_sweep
+
+    return (builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches),
+            builtin_sweep("sdm", grid=WARM_GRID, approaches_per_object=approaches))
+
+
 def _serial_tasks(designs: int, approaches: int) -> float:
     """Seconds the timed sweep's tasks take run one after another here, warmed up alike."""
     from underact.design.sweep import evaluate_task, sweep_tasks
-    from underact.design.sweep_builtin import builtin_sweep
     from underact.design.sweep_run import spec_pool
 
-    spec = builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches)
+    spec, warm_spec = _studies(designs, approaches)
     pool = spec_pool(spec)
-    warm_spec = builtin_sweep("sdm", grid=WARM_GRID, approaches_per_object=approaches)
     for task in sweep_tasks(warm_spec, pool):
         if task.approaches[0] == 0:
             evaluate_task(task)
@@ -135,11 +141,9 @@ def _measure(workers: str, designs: int, approaches: int, folder: Path) -> dict[
 
     from underact.design.executors import open_executor
     from underact.design.sweep import ApproachPool
-    from underact.design.sweep_builtin import builtin_sweep
     from underact.design.sweep_run import open_sweep_store, run_sweep, spec_pool
 
-    warm_spec = builtin_sweep("sdm", grid=WARM_GRID, approaches_per_object=approaches)
-    spec = builtin_sweep("sdm", grid=_grid(designs), approaches_per_object=approaches)
+    spec, warm_spec = _studies(designs, approaches)
     pool = spec_pool(spec)
     # the warm-up runs the first block of each object only (the workers index the full pool)
     warm_pool = ApproachPool(pool.objects, tuple(a[:warm_spec.block] for a in pool.approaches))

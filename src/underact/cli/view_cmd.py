@@ -191,13 +191,13 @@ class _SweepRows:
             for grasp in indices:
                 replays.append(replay(spec, design, grasp))
                 advance()
-        shown = [r for r in replays if r.grasp is not None and r.closing is not None]
+        shown = [(r.grasp, r.closing.final) for r in replays
+                 if r.grasp is not None and r.closing is not None]
         if not shown:
             raise InputError(f"no approach of design {design} touches {obj!r} at the end: "
                              "nothing to show")
-        return cls([r.grasp for r in shown if r.grasp is not None],
-                   [r.closing.final for r in shown if r.closing is not None],
-                   tuple(shown[0].obj.collision_parts()),
+        return cls([grasp for grasp, _ in shown], [final for _, final in shown],
+                   tuple(replays[0].obj.collision_parts()),
                    f"{obj}: {len(shown)} of {len(replays)} approaches touch at the end")
 
 
