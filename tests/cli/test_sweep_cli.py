@@ -9,6 +9,7 @@ process through ``typer.testing.CliRunner``.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import os
@@ -317,6 +318,71 @@ def test_search_writes_a_history_within_budget_and_a_best_design_in_bounds(
     assert result["best_value"] == max(values)
     for value in values:  # the stable fraction of 4 approaches on one object
         assert 0 <= value <= 1 and (4 * value) == round(4 * value)
+
+
+SEARCH = ("--method", "anneal", "--evaluations", "6", "--approaches", "8",
+          "--objects", "glass,mug")
+SEARCH_TOTAL = 6 * 2 * 8
+
+
+@pytest.fixture(scope="module")
+def search_reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Result]:
+    """An uninterrupted one-worker search, and what it printed."""
+    out = tmp_path_factory.mktemp("search") / "run"
+    return out, _ok(_invoke("search", "sdm", "--out", out, *SEARCH))
+
+
+def _search_json(folder: Path) -> dict[str, Any]:
+    document: dict[str, Any] = json.loads((folder / "search.json").read_text(encoding="utf-8"))
+    return document
+
+
+def test_search_reports_the_running_best_and_stores_every_evaluation(
+        search_reference: tuple[Path, Result]) -> None:
+    out, result = search_reference
+    document = _search_json(out)
+    values = document["result"]["history_values"]
+    assert len(values) == 6 and len(_rows(out)) == SEARCH_TOTAL == document["rows"]
+    running = [max(values[:i + 1]) for i in range(len(values))]
+    printed = [line.split() for line in result.stderr.splitlines()
+               if "designs evaluated, best so far" in line]
+    assert [(int(w[0]), float(w[-1])) for w in printed] == [
+        (i + 1, round(best, 3)) for i, best in enumerate(running)]
+    with (out / "history.csv").open(encoding="utf-8") as handle:
+        best_column = [float(r["best_so_far"]) for r in csv.DictReader(handle)]
+    assert best_column == running
+    for k, design in enumerate(document["designs"]):  # counts, from the stored rows
+        rows = [r for r in _rows(out) if r[0] == k]
+        assert [r[2:4] for r in rows] == [tuple(design["values"])] * 16
+        assert design["stable"] == [sum(r[7] for r in rows if r[4] == o)
+                                    for o in ("glass", "mug")]
+        assert design["score"] == values[k] == sum(design["stable"]) / 16
+    assert document["computed_now"] == SEARCH_TOTAL and document["errors"] == 0
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_gives_the_search_of_an_uninterrupted_run(
+        tmp_path: Path, search_reference: tuple[Path, Result]) -> None:
+    reference, _ = search_reference
+    out, log = tmp_path / "killed", tmp_path / "killed.log"
+    store = out / "results.sqlite"
+    process = _start(["search", "sdm", "--out", out, *SEARCH], log)
+    try:
+        _wait_for_rows(store, process, log)
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=30)
+    finally:
+        _kill_group(process)
+    at_kill = _count(store)
+    assert 0 < at_kill < SEARCH_TOTAL, at_kill
+    assert not (out / "search.json").exists()
+    result = _invoke("search", "sdm", "--out", out, *SEARCH)  # without --resume: refused
+    assert result.exit_code == 1 and "--resume" in result.stderr
+    _ok(_invoke("search", "sdm", "--out", out, *SEARCH, "--resume"))
+    assert _rows(out) == _rows(reference)
+    run, uninterrupted = _search_json(out), _search_json(reference)
+    assert run["result"] == uninterrupted["result"] and run["designs"] == uninterrupted["designs"]
+    assert run["computed_now"] == SEARCH_TOTAL - at_kill
 
 
 def test_designs_per_task_changes_the_tasks_not_the_rows(tmp_path: Path,

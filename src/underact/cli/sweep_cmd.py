@@ -30,10 +30,15 @@ SWEEP_EPILOG = (
 SEARCH_EPILOG = (
     "Searches the continuous box of the design parameters (their min/max in the design space) "
     "for the design with the largest stable fraction, averaged over objects (each object's "
-    "stable approaches / its approaches), with the same closing and analysis as 'sweep'. "
-    "Methods: anneal (simulated annealing, seeded), nelder-mead, gradient (central finite "
-    "differences, 5 % of each range, projected, backtracking). Every batch of designs runs on "
-    "the executor (--workers / --scheduler). Writes search.json (history, best design) to OUT. "
+    "stable approaches / its approaches), with the same closing and analysis as 'sweep': a "
+    "design's rows equal the rows a sweep computes at the same values. Methods: anneal "
+    "(simulated annealing, seeded), nelder-mead, gradient (central finite differences, 5 % of "
+    "each range, projected, backtracking). Every batch of designs runs on the executor "
+    "(--workers / --scheduler). Rows go to OUT/results.sqlite as they finish (design = the "
+    "evaluation's number in the history): the search is deterministic, so after a crash or "
+    "Ctrl-C, --resume replays it, reads back what is stored and computes only the rest. Writes "
+    "search.json (history, best design, stable counts per design and object), history.csv, "
+    "history.png, results.csv and approaches.json. "
     "Example: underact search sdm --method nelder-mead --evaluations 30 --approaches 40"
 )
 
@@ -107,6 +112,9 @@ def search(
     workers: WorkersOption = 1,
     scheduler: SchedulerOption = None,
     local_cluster: LocalClusterOption = False,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the search stored in OUT "
+                                         "(inputs, method, seed and --evaluations must "
+                                         "match).")] = False,
 ) -> None:
     """Continuous search over design parameters (annealing, Nelder–Mead, gradient)."""
     def run() -> int:
@@ -116,6 +124,6 @@ def search(
                           approaches=approaches, force=force, whole_space=True)
         return run_search_command(spec, SweepOptions(
             out=out, workers=workers, scheduler=scheduler, local_cluster=local_cluster,
-            resume=False, parquet=False), method=method, evaluations=evaluations, seed=seed)
+            resume=resume, parquet=False), method=method, evaluations=evaluations, seed=seed)
 
     guard(run)

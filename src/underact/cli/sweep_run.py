@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import io
-import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,6 @@ from underact.design.sweep import (
     GridAxis,
     ObjectSpec,
     SweepSpec,
-    SweepTask,
     parse_grid,
 )
 from underact.design.sweep_run import SweepScores
@@ -200,46 +198,49 @@ def _write_history(out: Path, names: tuple[str, ...], designs: np.ndarray,
 
 def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
                        evaluations: int, seed: int) -> int:
-    """Continuous search (underact.design.search) with the sweep's evaluation as objective."""
-    from underact.design.executors import executor_slots, open_executor, stream_results
-    from underact.design.search import SearchSpace, search
-    from underact.design.sweep import evaluate_task, row_is_stable
+    """Continuous search (underact.design.search_run) into OUT, resumable like a sweep."""
+    from underact.design.executors import describe_executor, open_executor
+    from underact.design.search_run import open_search_store, run_search
     from underact.design.sweep_run import spec_pool
 
     out = options.out
     make_folder(out)
     err = Console(stderr=True)
     pool = spec_pool(spec)
-    parameters = {p.name: p for p in spec.space.parameters}
-    names = tuple(a.name for a in spec.grid)
-    space = SearchSpace(names, np.array([parameters[n].low for n in names]),
-                        np.array([parameters[n].high for n in names]))
-    start = time.perf_counter()
     with open_executor(workers=options.workers, scheduler=options.scheduler,
-                       local_cluster=options.local_cluster) as executor:
-        counter = [0]
+                       local_cluster=options.local_cluster) as executor, \
+            open_search_store(spec, out / "results.sqlite", method=method, seed=seed,
+                              max_evaluations=evaluations, resume=options.resume) as store, \
+            eta_progress() as bar:
+        err.print(f"search: {method}, at most {evaluations} designs × {pool.size} approaches "
+                  f"on {describe_executor(executor)}", highlight=False, markup=False)
+        job = bar.add_task("closing + analysis (budget)", total=evaluations * pool.size)
+        run = run_search(spec, store, pool, executor=executor,
+                         method=method, seed=seed,  # type: ignore[arg-type]
+                         max_evaluations=evaluations,
+                         progress=lambda count: bar.advance(job, count),
+                         on_batch=lambda scores: bar.console.print(
+                             f"  {len(scores)} designs evaluated, best so far "
+                             f"{max(s.score for s in scores):.3f}",
+                             highlight=False, markup=False))
+        rows = store.export_csv(out / "results.csv")
+    write_json_atomic(out / "search.json", {"inputs": spec.inputs(), **run.to_dict(),
+                                            "rows": rows})
+    result = run.result
+    _write_history(out, result.space.names, result.history_designs, result.history_values)
+    from underact.design.approach_file import approach_file_document
 
-        def objective(designs: np.ndarray) -> np.ndarray:
-            stable = np.zeros((len(designs), len(pool.objects)))
-            tasks = [SweepTask(spec, (counter[0] + i,), (tuple(float(v) for v in d),), obj,
-                               tuple(range(len(pool.approaches[obj]))))
-                     for i, d in enumerate(designs) for obj in range(len(pool.objects))]
-            for task, rows in stream_results(executor, evaluate_task, tasks,
-                                             max_in_flight=4 * executor_slots(executor)):
-                stable[task.designs[0] - counter[0], task.obj] = sum(
-                    row_is_stable(r, spec) for r in rows)
-            counter[0] += len(designs)
-            counts = np.array([len(a) for a in pool.approaches], dtype=float)
-            scores: np.ndarray = (stable / counts).mean(axis=1)
-            err.print(f"  {counter[0]} designs evaluated, best so far "
-                      f"{max(scores.max(), 0):.3f}", highlight=False, markup=False)
-            return scores
-
-        result = search(objective, space, method=method, seed=seed,  # type: ignore[arg-type]
-                        max_evaluations=evaluations)
-    write_json_atomic(out / "search.json", {"inputs": spec.inputs(), "result": result.to_dict(),
-                                            "seconds": round(time.perf_counter() - start, 3)})
-    _write_history(out, names, result.history_designs, result.history_values)
+    write_json_atomic(out / "approaches.json", approach_file_document(
+        spec.objects, spec.approaches_per_object, spec.rolls))
     console().print(result.summary(), highlight=False, markup=False)
-    err.print(f"wrote {out}/search.json, history.csv, history.png", highlight=False, markup=False)
+    stored = result.evaluations * pool.size - run.computed
+    rate = f" ({run.computed / run.seconds:.0f} evaluations/s)" if run.computed else ""
+    console().print(f"{run.computed} evaluations computed in {run.seconds:.1f} s{rate}"
+                    + (f", {stored} read back from the store" if stored else ""),
+                    highlight=False, markup=False)
+    if run.errors:
+        err.print(f"[yellow]{run.errors} evaluations could not be analysed (verdict 'error' in "
+                  "results.csv; counted as not stable)[/yellow]")
+    err.print(f"wrote {out}/search.json, results.sqlite, results.csv, history.csv, history.png, "
+              "approaches.json", highlight=False, markup=False)
     return 0

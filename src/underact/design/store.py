@@ -260,6 +260,12 @@ class SweepStore:
                                    (int(design), int(grasp))).fetchone()
         return None if found is None else dict(zip(self.column_names, found, strict=True))
 
+    def design_rows(self, design: int) -> list[tuple[Any, ...]]:
+        """The stored rows ``(design, grasp, *values)`` of one design, in grasp order."""
+        names = ", ".join(_quote(n) for n in self.column_names)
+        return self._conn.execute(f"SELECT {names} FROM results WHERE design = ? "
+                                  "ORDER BY grasp", (int(design),)).fetchall()
+
     def count(self) -> int:
         """Number of stored rows."""
         return int(self._conn.execute("SELECT COUNT(*) FROM results").fetchone()[0])
