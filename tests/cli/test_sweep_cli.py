@@ -447,6 +447,28 @@ def test_closing_reruns_a_row_and_writes_its_trajectory(tmp_path: Path,
     assert json.loads((tmp_path / "slip.json").read_text())["final"]["residual_norm"] is None
 
 
+def test_closing_reruns_a_row_of_a_search_at_its_evaluated_design(
+        tmp_path: Path, search_reference: tuple[Path, Result]) -> None:
+    run, _ = search_reference
+    designs = _search_json(run)["designs"]
+    best = max(range(len(designs)), key=lambda k: (designs[k]["score"], -k))
+    corners = [[t, k] for t in (0.2, 1.0) for k in (0.1, 1.0)]  # the spec's grid: the box's
+    assert designs[best]["values"] not in corners
+    with closing(_connect_read_only(run / "results.sqlite")) as conn:
+        grasp, = conn.execute("SELECT grasp FROM results WHERE design = ? AND events > 0 "
+                              "ORDER BY events DESC, grasp", (best,)).fetchone()
+    out = tmp_path / "closing.json"
+    result = _ok(_invoke("closing", run, "--design", best, "--grasp", grasp, "--out", out))
+    assert "reproduces the stored row" in result.stdout
+    document = json.loads(out.read_text(encoding="utf-8"))
+    row = _stored(run, best, grasp)
+    assert document["stored_row"] == row and document["verdict"] == row["verdict"]
+    assert list(document["design_values"].values()) == designs[best]["values"]
+    assert sum(1 for e in document["events"] if e["contacts"]) == row["events"]
+    result = _invoke("closing", run, "--design", len(designs), "--grasp", 0)
+    assert result.exit_code == 1 and "no row for design" in result.stderr
+
+
 def test_closing_refuses_a_row_it_does_not_reproduce(tmp_path: Path,
                                                      small_reference: Path) -> None:
     run = tmp_path / "run"
@@ -465,11 +487,9 @@ def test_closing_refuses_a_row_it_does_not_reproduce(tmp_path: Path,
 def test_view_of_a_sweep_run_shows_one_designs_rows_as_they_were_computed(
         small_reference: Path) -> None:
     pytest.importorskip("viser")
-    import socket
-
     import numpy as np
 
-    from underact.cli.view_cmd import _sweep_viewer, _switch_object
+    from underact.cli.view_cmd import _ShownDesign, _sweep_viewer, _switch_object
     from underact.design.sweep_replay import replay, spec_from_run
 
     optimum = _summary(small_reference)["scores"]["optimum"]
@@ -481,10 +501,7 @@ def test_view_of_a_sweep_run_shows_one_designs_rows_as_they_were_computed(
         return [(g, v) for g, v in rows if v not in ("missed", "open")]
 
     touching = stored("mug")
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = int(probe.getsockname()[1])
-    viewer = _sweep_viewer(small_reference, None, "mug", host="127.0.0.1", port=port)
+    viewer = _sweep_viewer(small_reference, None, "mug", host="127.0.0.1", port=_free_port())
     try:
         assert [r.verdict.value for r in viewer.results if r is not None] == [
             v for _, v in touching]
@@ -500,18 +517,55 @@ def test_view_of_a_sweep_run_shows_one_designs_rows_as_they_were_computed(
             content = ""
 
         status = Status()
-        _switch_object(viewer, spec_from_run(small_reference), optimum["index"], "glass", status)
+        spec = spec_from_run(small_reference)
+        shown = _ShownDesign(spec, optimum["index"], tuple(spec.designs[optimum["index"]]))
+        _switch_object(viewer, shown, "glass", status)
         assert [r.verdict.value for r in viewer.results if r is not None] == [
             v for _, v in stored("glass")]
         assert viewer.trace is None and viewer.shown == tuple(range(len(viewer.grasps)))
         assert status.content.startswith("glass: ")
-        _switch_object(viewer, spec_from_run(small_reference), optimum["index"], "teapot",
-                       status)
+        _switch_object(viewer, shown, "teapot", status)
         assert "'teapot' is not in this sweep" in status.content  # and the glass stays
         assert len(viewer.grasps) == len(stored("glass"))
+        glass = viewer.grasps
+        _switch_object(viewer, shown, "mug", status)
+        _switch_object(viewer, shown, "glass", status)  # shown again, not re-run
+        assert viewer.grasps == glass and list(shown.cache) == ["glass", "mug"]
+        assert all(a is b for a, b in zip(viewer.grasps, glass, strict=True))
     finally:
         viewer.close()
     result = _invoke("view", small_reference, "--tendon-force", "hand=1")
     assert result.exit_code == 1 and "leave out --tendon-force" in result.stderr
     result = _invoke("view", small_reference, "--object", "teapot", "--serve-seconds", "0")
     assert result.exit_code == 1 and "'teapot' is not in this sweep" in result.stderr
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def test_view_of_a_search_run_shows_its_best_design_as_evaluated(
+        search_reference: tuple[Path, Result]) -> None:
+    pytest.importorskip("viser")
+    from underact.cli.view_cmd import _sweep_viewer
+
+    run, _ = search_reference
+    designs = _search_json(run)["designs"]
+    best = max(range(len(designs)), key=lambda k: (designs[k]["score"], -k))
+    with closing(_connect_read_only(run / "results.sqlite")) as conn:
+        stored = [v for v, in conn.execute(
+            "SELECT verdict FROM results WHERE design = ? AND object = 'mug' ORDER BY grasp",
+            (best,)) if v not in ("missed", "open")]
+    viewer = _sweep_viewer(run, None, "mug", host="127.0.0.1", port=_free_port())
+    try:
+        assert [r.verdict.value for r in viewer.results if r is not None] == stored
+        assert list(viewer.design_values) == designs[best]["values"]
+    finally:
+        viewer.close()
+    result = _invoke("view", run, "--sweep-design", len(designs), "--serve-seconds", "0")
+    assert result.exit_code == 1
+    assert f"design {len(designs)} is not in this run ({len(designs)} designs)" in result.stderr

@@ -374,6 +374,36 @@ def test_the_search_tables_hold_the_numbers_of_the_run(runs: dict[str, Path],
     assert "images/history.png" in page.links
 
 
+def test_a_search_report_shows_its_best_design_per_object_and_its_grasps(
+        runs: dict[str, Path], tmp_path: Path) -> None:
+    from underact.design.sweep_replay import replay, row_differences, run_design, spec_from_run
+
+    run = runs["search"]
+    values = json.loads((run / "search.json").read_text())["result"]["history_values"]
+    best = values.index(max(values))  # the first best, derived here
+    rows = [r for r in _csv(run / "results.csv") if int(r["design"]) == best]
+    result = build_report(run, tmp_path / "out")
+    page = _parse(result.index)
+    per_object = {obj: str(sum(int(r["stable_throughout"]) for r in rows if r["object"] == obj))
+                  for obj in dict.fromkeys(r["object"] for r in rows)}
+    assert dict(map(tuple, page.tables["best-per-object"])) == per_object  # type: ignore[arg-type]
+    shown = [row for t in ("best-grasps", "worst-grasps") for row in page.tables[t]]
+    columns = ("object", "approach", "verdict", "stable_throughout", "slipped", "events")
+    assert shown and {tuple(row[:6]) for row in shown} <= {
+        tuple(r[c] for c in columns) for r in rows}  # the best design's rows
+    spec = spec_from_run(run)
+    index, design = run_design(run, spec, None)
+    assert index == best
+    for row in rows:  # the pictures' re-runs are the rows the search stored
+        again = replay(spec, best, int(row["grasp"]), values=design)
+        stored = {**row, "events": int(row["events"]), "contacts": int(row["contacts"]),
+                  "stable_throughout": int(row["stable_throughout"]),
+                  "slipped": int(row["slipped"])}
+        for name in ("max_unbalanced", "final_residual", "force"):
+            stored[name] = float(row[name]) if row[name] else None
+        assert row_differences(spec, again, stored) == []
+
+
 def test_a_replayed_sweep_row_is_the_stored_row(runs: dict[str, Path]) -> None:
     """Gallery pictures re-run rows from the recorded inputs: they must be the rows computed."""
     from underact.design.sweep_replay import replay, spec_from_run

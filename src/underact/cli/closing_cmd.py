@@ -17,19 +17,21 @@ from underact.cli.common import console, guard
 __all__ = ["EPILOG", "closing"]
 
 EPILOG = (
-    "RUN is the folder of an 'underact sweep' (its summary.json and results.sqlite); DESIGN "
-    "and GRASP are the indices of results.csv. The evaluation is re-run from the inputs the "
-    "sweep recorded (hand and mesh files are found by name and accepted only with the recorded "
-    "fingerprints) and checked against the stored row: a re-run that does not reproduce it is "
-    "an error. --out writes the closing as JSON: the force fraction s and the posture of every "
-    "step, the contact events with their verdicts and the final analysis. --png draws one panel "
-    "per contact event and the final posture. Example: underact closing runs/sdm --design 15 "
-    "--grasp 978 --out closing.json --png closing.png"
+    "RUN is the folder of an 'underact sweep' or 'underact search' (its summary.json or "
+    "search.json, and results.sqlite); DESIGN and GRASP are the indices of results.csv (for a "
+    "search, DESIGN is the evaluation's number in its history). The evaluation is re-run from "
+    "the inputs the run recorded (hand and mesh files are found by name and accepted only with "
+    "the recorded fingerprints) and checked against the stored row: a re-run that does not "
+    "reproduce it is an error. --out writes the closing as JSON: the force fraction s and the "
+    "posture of every step, the contact events with their verdicts and the final analysis. "
+    "--png draws one panel per contact event and the final posture. Example: underact closing "
+    "runs/sdm --design 15 --grasp 978 --out closing.json --png closing.png"
 )
 
 
 def closing(
-    run_folder: Annotated[Path, typer.Argument(metavar="RUN", help="Folder of a sweep run.")],
+    run_folder: Annotated[Path, typer.Argument(metavar="RUN",
+                                               help="Folder of a sweep or search run.")],
     design: Annotated[int, typer.Option(min=0, help="Design index (results.csv).")],
     grasp: Annotated[int, typer.Option(min=0, help="Grasp index (results.csv).")],
     out: Annotated[Path | None, typer.Option(
@@ -43,16 +45,24 @@ def closing(
         from underact.design.store import SweepStore
         from underact.design.sweep_replay import (
             closing_document,
+            is_search_run,
             replay,
             row_differences,
+            row_values,
             spec_from_run,
         )
         from underact.exceptions import InputError
 
         spec = spec_from_run(run_folder)
-        again = replay(spec, design, grasp, trajectory=True)
         with SweepStore.open_read_only(run_folder / "results.sqlite") as store:
             stored = store.row(design, grasp)
+        values = None
+        if is_search_run(run_folder):  # a search's designs are its rows' values
+            if stored is None:
+                raise InputError(f"{run_folder}: the search stored no row for design {design}, "
+                                 f"grasp {grasp}")
+            values = row_values(spec, stored)
+        again = replay(spec, design, grasp, trajectory=True, values=values)
         if stored is not None and (wrong := row_differences(spec, again, stored)):
             raise InputError(f"{run_folder}: the re-run of design {design}, grasp {grasp} does "
                              f"not reproduce the stored row ({'; '.join(wrong)})")

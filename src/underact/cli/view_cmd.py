@@ -8,7 +8,7 @@ design on one object, re-run from the recorded inputs). Register with
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -37,9 +37,10 @@ EPILOG = (
     "or --tension-bounds every grasp is analysed first and coloured by its verdict. With "
     "--design DESIGN.toml the panel has a slider per design parameter and closes the hand again "
     "with the values you set, to see how a design changes its shape and its closing. Given the "
-    "folder of a sweep run instead, it re-runs one design's rows on one object (--sweep-design, "
-    "default the optimum; --object, default the first) and shows their final grasps coloured "
-    "by verdict, with the run's design parameters as sliders. Needs the 'view' extra: "
+    "folder of a sweep or search run instead, it re-runs one design's rows on one object "
+    "(--sweep-design, default the sweep's optimum or the search's best; --object, default the "
+    "first) and shows their final grasps coloured by verdict, with the run's design parameters "
+    "as sliders; each object chosen in the panel is re-run once and kept. Needs the 'view' extra: "
     "pip install 'underact\\[view]'. Examples: underact view hand.xml pool.json "
     "--tendon-force hand=20;  underact view runs/sdm --object mug"
 )
@@ -47,7 +48,8 @@ EPILOG = (
 
 def view(
     target: Annotated[Path, typer.Argument(
-        metavar="HAND.xml|RUN", help="MJCF (or URDF) hand, or the folder of a sweep run.")],
+        metavar="HAND.xml|RUN", help="MJCF (or URDF) hand, or the folder of a sweep or search "
+                                           "run.")],
     grasps_file: Annotated[Path | None, typer.Argument(
         metavar="[GRASPS.json]", help="Grasp or pool file (docs/grasp-file.md), with a HAND.xml.",
         show_default=False)] = None,
@@ -66,14 +68,14 @@ def view(
              "for closing the hand with other moment arms or stiffnesses.")] = None,
     sweep_design: Annotated[int | None, typer.Option(
         "--sweep-design", min=0, help="RUN: the design index (results.csv) whose rows to show; "
-                                      "default the optimum.")] = None,
+                                      "default the optimum (a search: its best).")] = None,
     sweep_object: Annotated[str | None, typer.Option(
         "--object", help="RUN: the object whose approaches to show; default the first.")] = None,
     serve_seconds: Annotated[float | None, typer.Option(
         "--serve-seconds", min=0.0,
         help="Stop after this many seconds instead of at Ctrl-C (scripts, tests).")] = None,
 ) -> None:
-    """Browse the grasps of GRASPS.json on HAND.xml, or of a sweep run, in a 3-D browser viewer.
+    """Browse the grasps of GRASPS.json on HAND.xml, or of a sweep or search run, in 3-D.
 
     Example: underact view hand.xml pool.json --tendon-force hand=20
     """
@@ -142,33 +144,46 @@ def _sweep_viewer(run_folder: Path, design: int | None, obj: str | None, *, host
 
     With several objects the panel gets an ``object`` choice that re-runs another one.
     """
-    import json
-
     from underact.design.sweep import grid_space
-    from underact.design.sweep_replay import object_names, spec_from_run
+    from underact.design.sweep_replay import object_names, run_design, spec_from_run
     from underact.report.viewer import PoolViewer
 
     spec = spec_from_run(run_folder)
-    if design is None:
-        summary = json.loads((run_folder / "summary.json").read_text(encoding="utf-8"))
-        design = int(summary["scores"]["optimum"]["index"])
+    design, values = run_design(run_folder, spec, design)
     names = object_names(spec)
     obj = obj if obj is not None else names[0]
-    rows = _SweepRows.of(spec, design, obj, progress=True)
+    shown = _ShownDesign(spec, design, values)
+    rows = shown.rows(obj, progress=True)
     space = grid_space(spec)
     viewer = PoolViewer(spec.hand, rows.grasps, results=rows.results,
                         object_parts=lambda _: rows.parts, host=host, port=port, design=space)
-    values = dict(zip((a.name for a in spec.grid), spec.designs[design], strict=True))
-    viewer.set_design([float(values[p.name]) for p in space.parameters])
-    Console(stderr=True, highlight=False).print(f"sweep {run_folder}: design {design}, "
+    by_name = dict(zip((a.name for a in spec.grid), values, strict=True))
+    viewer.set_design([by_name[p.name] for p in space.parameters])
+    Console(stderr=True, highlight=False).print(f"{run_folder}: design {design}, "
                                                 f"{rows.summary}", markup=False)
     if len(names) > 1:
         gui = viewer.server.gui
         choice = gui.add_dropdown("object", names, initial_value=obj)
         status = gui.add_markdown(rows.summary)
-        choice.on_update(lambda _: _switch_object(viewer, spec, design, str(choice.value),
-                                                  status))
+        choice.on_update(lambda _: _switch_object(viewer, shown, str(choice.value), status))
     return viewer
+
+
+@dataclass(frozen=True, slots=True)
+class _ShownDesign:
+    """The design a sweep viewer shows, and the objects' rows re-run so far (kept)."""
+
+    spec: SweepSpec
+    design: int
+    values: tuple[float, ...]
+    cache: dict[str, _SweepRows] = field(default_factory=dict)
+
+    def rows(self, obj: str, *, progress: bool) -> _SweepRows:
+        """``obj``'s rows of the design, re-run on the first call and kept."""
+        if obj not in self.cache:
+            self.cache[obj] = _SweepRows.of(self.spec, self.design, self.values, obj,
+                                            progress=progress)
+        return self.cache[obj]
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,7 +196,8 @@ class _SweepRows:
     summary: str
 
     @classmethod
-    def of(cls, spec: SweepSpec, design: int, obj: str, *, progress: bool) -> _SweepRows:
+    def of(cls, spec: SweepSpec, design: int, values: tuple[float, ...], obj: str, *,
+           progress: bool) -> _SweepRows:
         from underact.cli.render import progress_bar
         from underact.design.sweep_replay import object_grasps, replay
 
@@ -189,7 +205,7 @@ class _SweepRows:
         replays = []
         with progress_bar(len(indices) if progress else 0, f"re-running {obj}") as advance:
             for grasp in indices:
-                replays.append(replay(spec, design, grasp))
+                replays.append(replay(spec, design, grasp, values=values))
                 advance()
         shown = [(r.grasp, r.closing.final) for r in replays
                  if r.grasp is not None and r.closing is not None]
@@ -201,12 +217,11 @@ class _SweepRows:
                    f"{obj}: {len(shown)} of {len(replays)} approaches touch at the end")
 
 
-def _switch_object(viewer: PoolViewer, spec: SweepSpec, design: int, obj: str,
-                   status: Any) -> None:
-    """Re-run ``obj``'s rows and browse them (the panel's object choice)."""
+def _switch_object(viewer: PoolViewer, shown: _ShownDesign, obj: str, status: Any) -> None:
+    """Browse ``obj``'s rows (the panel's object choice), re-run the first time it is chosen."""
     status.content = f"re-running {obj}…"
     try:
-        rows = _SweepRows.of(spec, design, obj, progress=False)
+        rows = shown.rows(obj, progress=False)
     except InputError as err:
         status.content = str(err)
         return

@@ -45,8 +45,8 @@ from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.model.objects import MeshObject
 
-__all__ = ["Replay", "closing_document", "object_grasps", "object_names", "replay",
-           "row_differences", "spec_from_run"]
+__all__ = ["Replay", "closing_document", "is_search_run", "object_grasps", "object_names",
+           "replay", "row_differences", "row_values", "run_design", "spec_from_run"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -61,6 +61,8 @@ class Replay:
         The object.
     approach
         The row's approach (its id names it in results.csv).
+    design_values
+        The design's parameter values (grid-axis order, parameter units).
     closing
         The closing and its analyses; None when the approach touched nothing.
     grasp
@@ -70,12 +72,21 @@ class Replay:
     hand: Hand
     obj: MeshObject
     approach: Approach
+    design_values: tuple[float, ...]
     closing: TendonClosing | None
     grasp: Grasp | None
 
 
+def is_search_run(run: Path) -> bool:
+    """Whether ``run`` is the folder of an ``underact search`` (its search.json, no summary)."""
+    return not (run / "summary.json").exists() and (run / "search.json").exists()
+
+
 def spec_from_run(run: Path) -> SweepSpec:
-    """The spec of the sweep in ``run`` (module docstring).
+    """The spec of the sweep (or search) in ``run`` (module docstring).
+
+    A search run's spec is the one its evaluations ran with; its designs are the rows' values
+    (:func:`row_values`), not the spec's grid.
 
     Raises
     ------
@@ -83,11 +94,11 @@ def spec_from_run(run: Path) -> SweepSpec:
         No summary, a hand or mesh file not found or changed since the sweep, or inputs that
         the rebuilt spec does not reproduce.
     """
-    path = run / "summary.json"
+    path = run / ("search.json" if is_search_run(run) else "summary.json")
     try:
         inputs: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))["inputs"]
     except (OSError, ValueError, KeyError, TypeError) as err:
-        raise InputError(f"{path}: not a sweep summary ({err})") from err
+        raise InputError(f"{path}: not a sweep summary or search record ({err})") from err
     hand = _find_hand(run, inputs["hand"])
     space = DesignSpace(parameters=tuple(
         DesignParameter(name=p["name"], kind=p["kind"], entries=tuple(map(tuple, p["entries"])),
@@ -108,11 +119,49 @@ def spec_from_run(run: Path) -> SweepSpec:
     return spec
 
 
-def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False) -> Replay:
+def row_values(spec: SweepSpec, row: Mapping[str, Any]) -> tuple[float, ...]:
+    """A stored row's (by name) design parameter values, in grid-axis order."""
+    return tuple(float(row[a.name]) for a in spec.grid)
+
+
+def run_design(run: Path, spec: SweepSpec, design: int | None) -> tuple[int, tuple[float, ...]]:
+    """(index, parameter values) of design ``design`` of the run in ``run``; None: its best.
+
+    A sweep's designs are its grid points and its best the Fig-3 optimum (summary.json); a
+    search's are the designs it evaluated, in order, and its best the first with the largest
+    score (search.json).
+
+    Raises
+    ------
+    InputError
+        An index the run does not have, or a record that is not a run's.
+    """
+    search = is_search_run(run)
+    path = run / ("search.json" if search else "summary.json")
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+        if search:
+            evaluated = [tuple(float(v) for v in d["values"]) for d in document["designs"]]
+            scores = [float(d["score"]) for d in document["designs"]]
+            best = scores.index(max(scores)) if scores else 0
+        else:
+            evaluated = [tuple(float(v) for v in d) for d in spec.designs]
+            best = int(document["scores"]["optimum"]["index"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise InputError(f"{path}: not a sweep summary or search record ({err})") from err
+    index = best if design is None else design
+    if not 0 <= index < len(evaluated):
+        raise InputError(f"design {index} is not in this run ({len(evaluated)} designs)")
+    return index, evaluated[index]
+
+
+def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False,
+           values: tuple[float, ...] | None = None) -> Replay:
     """Re-run row (design, grasp) of ``spec`` (indices as in results.csv).
 
     ``trajectory``: keep ``(s, θ)`` of every closing step (:attr:`ClosingTrace.trajectory`); the
-    closing and its analyses are the same either way (tested).
+    closing and its analyses are the same either way (tested). ``values``: the design's
+    parameter values (a search run's, :func:`row_values`); default: grid point ``design``.
 
     Raises
     ------
@@ -121,27 +170,31 @@ def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False
     """
     cache = _cache(spec)
     offsets = cache.pool.offsets
-    if not (0 <= design < len(spec.designs) and 0 <= grasp < int(offsets[-1])):
+    in_grid = values is not None or 0 <= design < len(spec.designs)
+    if not (in_grid and 0 <= grasp < int(offsets[-1])):
         raise InputError(f"design {design}, grasp {grasp} is not in this sweep "
                          f"({len(spec.designs)} designs × {int(offsets[-1])} grasps)")
+    if values is None:
+        values = tuple(float(v) for v in spec.designs[design])
     obj_index = max(i for i in range(len(cache.objects)) if offsets[i] <= grasp)
     index = grasp - int(offsets[obj_index])
     obj = cache.objects[obj_index]
     scene, reach = _scene(cache, spec, obj_index)
-    mechanism = _mechanism(cache, spec, tuple(float(v) for v in spec.designs[design]))
+    mechanism = _mechanism(cache, spec, values)
     approach = cache.pool.approaches[obj_index][index]
     touch = _first_touch(cache, scene, reach, mechanism, obj, (obj_index, index), approach,
                          spec.closing.touch_distance)
     if touch is None:
-        return Replay(hand=mechanism.hand, obj=obj, approach=approach, closing=None, grasp=None)
+        return Replay(hand=mechanism.hand, obj=obj, approach=approach, design_values=values,
+                      closing=None, grasp=None)
     settings = dataclasses.replace(spec.closing, record_trajectory=True) if trajectory \
         else spec.closing
     trace = run_closing(scene, touch, mechanism, force=spec.closing_force(), settings=settings)
     grasps = row_grasps(trace, mechanism, obj, row_grasp_id(obj, approach, design))
     closing = analyse(mechanism.hand, [trace], [grasps], settings=spec.closing)[0]
     final = grasps[0][-1] if trace.final.contacts else None
-    return Replay(hand=mechanism.hand, obj=obj, approach=approach, closing=closing,
-                  grasp=final)
+    return Replay(hand=mechanism.hand, obj=obj, approach=approach, design_values=values,
+                  closing=closing, grasp=final)
 
 
 def object_names(spec: SweepSpec) -> tuple[str, ...]:
@@ -202,7 +255,7 @@ def closing_document(spec: SweepSpec, design: int, grasp: int, again: Replay,
     closing = again.closing
     document: dict[str, Any] = {
         "design": design, "design_values": dict(zip(
-            (a.name for a in spec.grid), (float(v) for v in spec.designs[design]), strict=True)),
+            (a.name for a in spec.grid), again.design_values, strict=True)),
         "grasp": grasp, "object": again.obj.name, "approach": again.approach.id,
         "joint_names": list(again.hand.joint_names),
         "stored_row": dict(stored) if stored is not None else None}

@@ -24,7 +24,7 @@ _SWEEP_KEY = re.compile(r"^(closing of )?design (\d+), grasp (\d+)$")
 
 
 def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> dict[str, Path]:
-    """Re-run each gallery row of a sweep and draw its final grasp with forces.
+    """Re-run each gallery row of a sweep or search and draw its final grasp with forces.
 
     A ``closing of design D, grasp G`` key gets that row's closing snapshots instead
     (:func:`~underact.report.render.plot_closing_snapshots`). Each row is re-run once.
@@ -34,9 +34,10 @@ def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> 
     InputError
         The sweep's hand or objects cannot be found, or changed since the sweep.
     """
-    from underact.design.sweep_replay import replay, spec_from_run
+    from underact.design.sweep_replay import is_search_run, replay, run_design, spec_from_run
 
     spec = spec_from_run(run)
+    search = is_search_run(run)  # a search's designs are the ones it evaluated
     pictures: dict[str, Path] = {}
     replays: dict[tuple[int, int], Replay] = {}
     for number, entry in enumerate(grasps):
@@ -44,7 +45,8 @@ def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> 
         if match is None:
             continue
         row = int(match.group(2)), int(match.group(3))
-        again = replays[row] = replays.get(row) or replay(spec, *row)
+        values = run_design(run, spec, row[0])[1] if search else None
+        again = replays[row] = replays.get(row) or replay(spec, *row, values=values)
         path = scratch / f"sweep_{number:03d}.png"
         if _draw_replay(again, path, closing=match.group(1) is not None,
                         title=f"{entry.object}, approach {entry.approach}"):

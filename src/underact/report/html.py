@@ -145,7 +145,7 @@ def grasp_image_paths(run: Path, grasps: Sequence[GalleryGrasp], *,
                       scratch: Path) -> dict[str, Path]:
     """Pictures of the gallery's grasps, by :attr:`GalleryGrasp.key`, drawn into ``scratch``.
 
-    Sweep runs: each row is re-run from the run's recorded inputs
+    Sweep and search runs: each row is re-run from the run's recorded inputs
     (:mod:`underact.design.sweep_replay`) and its final grasp drawn with its contact forces and
     verdict colour; rows that touched nothing get no picture. Optimise runs with a
     ``pool.json``: the pool grasp, geometry only (hand, object, contacts, cones). ``scratch`` is
@@ -161,7 +161,7 @@ def grasp_image_paths(run: Path, grasps: Sequence[GalleryGrasp], *,
 
     if not grasps:
         return {}
-    if detect_run_kind(run) == "sweep":
+    if detect_run_kind(run) in ("sweep", "search"):
         return sweep_pictures(run, grasps, scratch)
     return pool_pictures(run, grasps, scratch)
 
@@ -484,7 +484,10 @@ def _search_sections(run: Path) -> list[_Section]:
                        ("evaluations", result["evaluations"]), ("batches", result["batches"]),
                        ("iterations", result["iterations"]),
                        ("stop reason", result["stop_reason"]),
-                       ("seconds", document.get("seconds"))], table_id="best")
+                       ("evaluations computed by the last run", document.get("computed_now")),
+                       ("seconds of the last run", document.get("seconds_now")),
+                       ("evaluations not analysed (errors)", document.get("errors"))],
+                      table_id="best")
     space = _table(("parameter", "lower", "upper"),
                    list(zip(names, result["space"]["lower"], result["space"]["upper"],
                             strict=True)), table_id="search-space")
@@ -498,10 +501,22 @@ def _search_sections(run: Path) -> list[_Section]:
     inputs = _sweep_inputs({"inputs": document["inputs"], "run": {}})
     return [_Section(inputs.heading, inputs.body.replace(
                 "not recorded by the sweep", "not recorded by the search")),
-            _Section("Best design", headline + "<h3>Search space</h3>\n" + space),
+            _Section("Best design", headline + _search_best_counts(document, best_at)
+                     + "<h3>Search space</h3>\n" + space),
             _figure(run, "history.png", "Search history",
                     "history.png: the objective of every evaluated design and the best so far."),
-            _Section("Evaluations", history)]
+            _Section("Evaluations", history), *_sweep_gallery(run, best_at, "best")]
+
+
+def _search_best_counts(document: Mapping[str, Any], best: int) -> str:
+    """The best design's stable approaches per object (search.json ``designs``), if recorded."""
+    designs, objects = document.get("designs"), document.get("objects")
+    if not designs or not objects or best < 0:
+        return ""
+    stable = designs[best]["stable"]
+    return ("<h3>Stable approaches per object</h3>\n"
+            + _table(("object", "stable throughout"), list(zip(objects, stable, strict=True)),
+                     table_id="best-per-object"))
 
 
 def _sweep_inputs(summary: Mapping[str, Any]) -> _Section:
@@ -543,7 +558,8 @@ def _split_best_worst(items: Sequence[Any], key: Callable[[Any], Any]) -> tuple[
     return best, worst
 
 
-def _sweep_gallery(run: Path, optimum: int) -> list[_Section]:
+def _sweep_gallery(run: Path, optimum: int, which: str = "optimum") -> list[_Section]:
+    """Best and worst grasps of design ``optimum`` (``which``: what it is to the run)."""
     if not (run / "results.csv").is_file():
         return [_Section("Best and worst grasps",
                          _para("results.csv is not in the run folder."))]
@@ -556,20 +572,20 @@ def _sweep_gallery(run: Path, optimum: int) -> list[_Section]:
         return f"design {row['design']}, grasp {row['grasp']}", {**row, **shown}
 
     groups = [("best", [entry(r) for r in best]), ("worst", [entry(r) for r in worst])]
-    intro = _para(f"Approaches of the optimum design (design {optimum}) from results.csv, "
+    intro = _para(f"Approaches of the {which} design (design {optimum}) from results.csv, "
                   "best first: stable throughout the closing, then by final verdict "
                   "(stable, unbalanced, slip, indeterminate, open/missed, error), then by the "
                   "largest residual wrench during the closing; worst first in the second "
                   "table. max_unbalanced and final_residual are residual wrench norms [N].")
-    return [_gallery(groups, columns, intro), _sweep_closings(rows)]
+    return [_gallery(groups, columns, intro), _sweep_closings(rows, which)]
 
 
 def _events(row: Mapping[str, str]) -> int:
     return int(row["events"] or 0)
 
 
-def _sweep_closings(rows: Sequence[Mapping[str, str]]) -> _Section:
-    """Closing snapshots of two of the optimum's grasps (``rows``: its results.csv rows).
+def _sweep_closings(rows: Sequence[Mapping[str, str]], which: str) -> _Section:
+    """Closing snapshots of two of a design's grasps (``rows``: its results.csv rows).
 
     The best: the stable-throughout grasp with the most contact events (the closing that shows
     the most adaptation; ties go to the gallery's order), else the gallery's best. The worst:
@@ -585,7 +601,7 @@ def _sweep_closings(rows: Sequence[Mapping[str, str]]) -> _Section:
                                 object=r["object"], approach=r["approach"],
                                 group="best" if group == "best" else "worst")
                    for group, r in chosen)
-    body = _para("The underactuated closing of one of the optimum design's best grasps (stable "
+    body = _para(f"The underactuated closing of one of the {which} design's best grasps (stable "
                  "throughout, with the most contact events) and of its worst grasp that touched "
                  "the object, re-run from the recorded inputs: one panel per "
                  "contact event (a link stops where it touches; the links distal to it keep "
@@ -596,7 +612,7 @@ def _sweep_closings(rows: Sequence[Mapping[str, str]]) -> _Section:
                  f"{escape(row['approach'])} ({escape(row['verdict'])})</h3>\n"
                  f"<p>{_picture_slot(index).text}</p>\n")
     if not chosen:
-        body += _para("No approach of the optimum design touched the object.")
+        body += _para(f"No approach of the {which} design touched the object.")
     return _Section("Closing sequences", body, grasps=grasps)
 
 
