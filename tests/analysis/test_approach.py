@@ -8,7 +8,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from underact.analysis.approach import sample_approaches
+from underact.analysis.approach import approach_count, sample_approaches
 from underact.exceptions import InputError
 from underact.model.annotations import HandAnnotations
 from underact.model.builtin_hands import load_hand
@@ -30,6 +30,23 @@ def test_grid_counts_follow_the_face_extents(annotations: HandAnnotations) -> No
     assert per_face == {"px": 2 * 20, "nx": 2 * 20, "py": 2 * 15, "ny": 2 * 15,
                         "pz": 2 * 12, "nz": 2 * 12}
     assert len({a.id for a in approaches}) == len(approaches)
+
+
+@pytest.mark.parametrize(("bounds", "spacing", "rolls"), [
+    (BOUNDS, 0.02, 2), (BOUNDS, 0.013, 3), (BOUNDS, 1.0, 1),  # one point per face
+    ([[0, 0, 0], [0.05, 0.05, 0.0]], 0.01, 2),  # a flat box: its z faces are the grid, x/y lines
+    ([[0, 0, 0], [0.04, 0.02, 0.06]], 0.01, 1),  # extents that are multiples of the spacing
+])
+def test_the_count_is_the_number_sampled(annotations: HandAnnotations, bounds: object,
+                                         spacing: float, rolls: int) -> None:
+    box = np.array(bounds, dtype=float)
+    extents = box[1] - box[0]
+    points = [int(np.floor(e / spacing + 1e-9)) + 1 for e in extents]  # per axis, derived here
+    faces = 2 * (points[1] * points[2] + points[0] * points[2] + points[0] * points[1])
+    assert approach_count(box, spacing=spacing, rolls=rolls) == rolls * faces == len(
+        sample_approaches(box, annotations, spacing=spacing, rolls=rolls))
+    with pytest.raises(InputError, match="spacing"):
+        approach_count(box, spacing=0.0, rolls=rolls)
 
 
 def test_points_lie_on_their_face_centred_and_spaced(annotations: HandAnnotations) -> None:

@@ -24,7 +24,7 @@ from underact.model.annotations import HandAnnotations
 from underact.model.pose import Pose, matrix_to_quaternion
 from underact.typed import FloatArray
 
-__all__ = ["Approach", "sample_approaches"]
+__all__ = ["Approach", "approach_count", "sample_approaches"]
 
 _FACE_LABELS = ("px", "nx", "py", "ny", "pz", "nz")
 
@@ -87,6 +87,43 @@ def sample_approaches(bounds: FloatArray, annotations: HandAnnotations, *, spaci
     InputError
         Non-positive spacing or roll count, or an empty/inverted box.
     """
+    bounds = _checked(bounds, spacing, rolls)
+    approaches = []
+    for face_index, label in enumerate(_FACE_LABELS):
+        axis, outward = face_index // 2, 1.0 - 2.0 * (face_index % 2)
+        tangents = [a for a in range(3) if a != axis]
+        direction = np.zeros(3)
+        direction[axis] = -outward
+        u = np.zeros(3)
+        u[tangents[0]] = 1.0
+        angles = [k * np.pi / rolls for k in range(rolls)]
+        rolled = [(roll, _orientation(annotations, direction, _rotate(u, direction, roll)))
+                  for roll in angles]  # the same at every point of the face
+        for i, j, point in _face_grid(bounds, axis, outward, tangents, spacing):
+            for k, (roll, orientation) in enumerate(rolled):
+                approaches.append(Approach(id=f"{label}_{i}_{j}_r{k}", face=label, point=point,
+                                           direction=direction.copy(), roll=roll,
+                                           orientation=orientation.copy()))
+    return approaches
+
+
+def approach_count(bounds: FloatArray, *, spacing: float, rolls: int) -> int:
+    """``len(sample_approaches(bounds, ..., spacing=spacing, rolls=rolls))``, without them.
+
+    Raises
+    ------
+    InputError
+        As :func:`sample_approaches`.
+    """
+    bounds = _checked(bounds, spacing, rolls)
+    count = 0
+    for axis in range(3):
+        first, second = (len(_axis_offsets(bounds, t, spacing)) for t in range(3) if t != axis)
+        count += 2 * first * second  # the two faces normal to the axis
+    return rolls * count
+
+
+def _checked(bounds: FloatArray, spacing: float, rolls: int) -> FloatArray:
     bounds = np.asarray(bounds, dtype=float)
     if not (np.isfinite(spacing) and spacing > 0):
         raise InputError(f"spacing must be > 0 m, got {spacing!r}")
@@ -95,32 +132,20 @@ def sample_approaches(bounds: FloatArray, annotations: HandAnnotations, *, spaci
     if bounds.shape != (2, 3) or not np.all(np.isfinite(bounds)) or np.any(
             bounds[1] < bounds[0]):
         raise InputError(f"bounds must be finite (2, 3) min/max corners, got {bounds.tolist()}")
-    approaches = []
-    for face_index, label in enumerate(_FACE_LABELS):
-        axis, outward = face_index // 2, 1.0 - 2.0 * (face_index % 2)
-        tangents = [a for a in range(3) if a != axis]
-        direction = np.zeros(3)
-        direction[axis] = -outward
-        for i, j, point in _face_grid(bounds, axis, outward, tangents, spacing):
-            u = np.zeros(3)
-            u[tangents[0]] = 1.0
-            for k in range(rolls):
-                roll = k * np.pi / rolls
-                orientation = _orientation(annotations, direction, _rotate(u, direction, roll))
-                approaches.append(Approach(id=f"{label}_{i}_{j}_r{k}", face=label, point=point,
-                                           direction=direction.copy(), roll=roll,
-                                           orientation=orientation))
-    return approaches
+    return bounds
+
+
+def _axis_offsets(bounds: FloatArray, axis: int, spacing: float) -> FloatArray:
+    """Grid offsets [m] from the face centre along box axis ``axis`` (module docstring)."""
+    extent = bounds[1, axis] - bounds[0, axis]
+    count = int(np.floor(extent / spacing + 1e-9)) + 1
+    return np.asarray((np.arange(count) - (count - 1) / 2.0) * spacing, dtype=np.float64)
 
 
 def _face_grid(bounds: FloatArray, axis: int, outward: float, tangents: list[int],
                spacing: float) -> list[tuple[int, int, FloatArray]]:
     center = bounds.mean(axis=0)
-    offsets = []
-    for t in tangents:
-        extent = bounds[1, t] - bounds[0, t]
-        count = int(np.floor(extent / spacing + 1e-9)) + 1
-        offsets.append((np.arange(count) - (count - 1) / 2.0) * spacing)
+    offsets = [_axis_offsets(bounds, t, spacing) for t in tangents]
     grid = []
     for i, a in enumerate(offsets[0]):
         for j, b in enumerate(offsets[1]):

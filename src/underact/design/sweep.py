@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from underact.analysis.actuation import GivenTension
-from underact.analysis.approach import Approach, sample_approaches
+from underact.analysis.approach import Approach, approach_count, sample_approaches
 from underact.analysis.autograsp import ClosingSettings, approach_until_contact, hand_reach
 from underact.analysis.closing import (
     ClosingTrace,
@@ -292,20 +292,20 @@ def approach_pool(hand: Hand, objects: Sequence[MeshObject], *, per_object: int,
 
 def _enough_approaches(obj: MeshObject, annotations: HandAnnotations, count: int,
                        rolls: int) -> list[Approach]:
-    def sample(spacing_mm: int) -> list[Approach]:
-        return sample_approaches(obj.bounds, annotations, spacing=spacing_mm * 1e-4, rolls=rolls)
+    def enough(spacing_mm: int) -> bool:
+        return approach_count(obj.bounds, spacing=spacing_mm * 1e-4, rolls=rolls) >= count
 
     size_mm = int(np.ceil(np.max(obj.bounds[1] - obj.bounds[0]) * 1e4)) + 1  # [0.1 mm]
-    low, high = 1, size_mm  # sample(low) is the densest we allow; find the largest spacing
-    if len(sample(high)) >= count:
-        return sample(high)
+    low, high = 1, size_mm  # spacing 'low' is the densest we allow; find the largest enough
+    if enough(high):
+        low = high
     while high - low > 1:
         middle = (low + high) // 2
-        if len(sample(middle)) >= count:
+        if enough(middle):
             low = middle
         else:
             high = middle
-    return sample(low)
+    return sample_approaches(obj.bounds, annotations, spacing=low * 1e-4, rolls=rolls)
 
 
 # ---------------------------------------------------------------------------- evaluation
