@@ -447,6 +447,17 @@ def test_closing_reruns_a_row_and_writes_its_trajectory(tmp_path: Path,
     assert json.loads((tmp_path / "slip.json").read_text())["final"]["residual_norm"] is None
 
 
+def test_a_search_on_a_dask_cluster_is_the_local_search(
+        tmp_path: Path, search_reference: tuple[Path, Result]) -> None:
+    reference, _ = search_reference
+    out = tmp_path / "dask"
+    with dask_cluster(n_workers=2) as cluster:
+        _ok(_invoke("search", "sdm", "--out", out, *SEARCH, "--scheduler", cluster.address))
+    assert _rows(out) == _rows(reference)
+    run, local = _search_json(out), _search_json(reference)
+    assert run["result"] == local["result"] and run["designs"] == local["designs"]
+
+
 def test_closing_reruns_a_row_of_a_search_at_its_evaluated_design(
         tmp_path: Path, search_reference: tuple[Path, Result]) -> None:
     run, _ = search_reference
