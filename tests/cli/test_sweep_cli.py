@@ -171,6 +171,30 @@ def test_sigkill_then_resume_gives_the_rows_of_an_uninterrupted_run(
     assert run["scores"] == reference["scores"] and run["inputs"] == reference["inputs"]
 
 
+@pytest.mark.slow
+def test_ctrl_c_says_what_is_stored_and_resume_finishes_it(tmp_path: Path,
+                                                           big_reference: Path) -> None:
+    """SIGINT to the process group, as a terminal's Ctrl-C sends it to the driver and workers."""
+    out, log = tmp_path / "interrupted", tmp_path / "interrupted.log"
+    store = out / "results.sqlite"
+    process = _start(["sweep", "sdm", "--out", out, *BIG, "--workers", 2], log)
+    try:
+        _wait_for_rows(store, process, log)
+        os.killpg(process.pid, signal.SIGINT)
+        process.wait(timeout=60)
+    finally:
+        _kill_group(process)
+    _wait_until_group_is_gone(process.pid)
+    stored = _count(store)
+    text = log.read_text(errors="replace")
+    assert process.returncode == 130, text
+    assert (f"interrupted: {stored} evaluations are stored in {store}; the same command with "
+            "--resume continues from there") in " ".join(text.split())
+    assert "Traceback" not in text and 0 < stored < BIG_TOTAL
+    _ok(_invoke("sweep", "sdm", "--out", out, *BIG, "--workers", 2, "--resume"))
+    assert _rows(out) == _rows(big_reference)
+
+
 def test_resume_of_a_finished_sweep_computes_nothing(tmp_path: Path,
                                                      small_reference: Path) -> None:
     out = tmp_path / "run"

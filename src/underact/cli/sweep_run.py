@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import csv
 import io
+import sqlite3
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
@@ -92,6 +96,31 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
                      approaches_per_object=per_object, rolls=rolls, force=force)
 
 
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+
+
+@contextmanager
+def _note_on_interrupt(store_path: Path) -> Iterator[None]:
+    """On Ctrl-C: say what is stored and how to go on, then exit with :data:`EXIT_INTERRUPTED`.
+
+    Enter it before the executor and the store, so that both are closed when it speaks.
+    """
+    try:
+        yield
+    except KeyboardInterrupt:
+        from underact.design.store import SweepStore
+
+        try:
+            with SweepStore.open_read_only(store_path) as store:
+                stored = f"{store.count()} evaluations are"
+        except (InputError, sqlite3.Error):
+            stored = "nothing is"
+        Console(stderr=True).print(f"interrupted: {stored} stored in {store_path}; the same "
+                                   "command with --resume continues from there",
+                                   highlight=False, markup=False, soft_wrap=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+
+
 def _whole_space_grid(space: Any) -> str:
     return ",".join(f"{p.name}={p.low!r};{p.high!r}" for p in space.parameters)
 
@@ -106,8 +135,9 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     err = Console(stderr=True)
     pool = spec_pool(spec)
     store_path = out / "results.sqlite"
-    with open_executor(workers=options.workers, scheduler=options.scheduler,
-                       local_cluster=options.local_cluster) as executor, \
+    with _note_on_interrupt(store_path), \
+            open_executor(workers=options.workers, scheduler=options.scheduler,
+                          local_cluster=options.local_cluster) as executor, \
             open_sweep_store(spec, store_path, resume=options.resume) as store, \
             eta_progress() as bar:
         where = describe_executor(executor)
@@ -130,8 +160,7 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
         spec.objects, spec.approaches_per_object, spec.rolls))
     _print_scores(scores, run)
     err.print(f"wrote {out}/results.sqlite, results.csv, scores.csv, summary.json, fig3.png, "
-              "approaches.json",
-              highlight=False, markup=False)
+              "approaches.json", highlight=False, markup=False, soft_wrap=True)
     return 0
 
 
@@ -207,8 +236,9 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
     make_folder(out)
     err = Console(stderr=True)
     pool = spec_pool(spec)
-    with open_executor(workers=options.workers, scheduler=options.scheduler,
-                       local_cluster=options.local_cluster) as executor, \
+    with _note_on_interrupt(out / "results.sqlite"), \
+            open_executor(workers=options.workers, scheduler=options.scheduler,
+                          local_cluster=options.local_cluster) as executor, \
             open_search_store(spec, out / "results.sqlite", method=method, seed=seed,
                               max_evaluations=evaluations, resume=options.resume) as store, \
             eta_progress() as bar:
@@ -242,5 +272,5 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
         err.print(f"[yellow]{run.errors} evaluations could not be analysed (verdict 'error' in "
                   "results.csv; counted as not stable)[/yellow]")
     err.print(f"wrote {out}/search.json, results.sqlite, results.csv, history.csv, history.png, "
-              "approaches.json", highlight=False, markup=False)
+              "approaches.json", highlight=False, markup=False, soft_wrap=True)
     return 0
