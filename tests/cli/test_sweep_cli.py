@@ -133,6 +133,19 @@ def _wait_for_rows(store: Path, process: subprocess.Popen[bytes], log: Path,
     pytest.fail(f"no row in {store} after {timeout:g} s:\n{log.read_text(errors='replace')}")
 
 
+def _signalled(args: Sequence[object], store: Path, log: Path,
+               signum: signal.Signals) -> subprocess.Popen[bytes]:
+    """Run the CLI; once its store holds a row, send ``signum`` to its group; the ended process."""
+    process = _start(args, log)
+    try:
+        _wait_for_rows(store, process, log)
+        os.killpg(process.pid, signum)
+        process.wait(timeout=60)
+    finally:
+        _kill_group(process)
+    return process
+
+
 # ---------------------------------------------------------------------------- help
 def test_sweep_help_explains_resume_scheduler_and_the_grid() -> None:
     text = _ok(_invoke("sweep", "--help")).stdout
@@ -148,13 +161,8 @@ def test_sigkill_then_resume_gives_the_rows_of_an_uninterrupted_run(
         tmp_path: Path, big_reference: Path, workers: int) -> None:
     out, log = tmp_path / "killed", tmp_path / "killed.log"
     store = out / "results.sqlite"
-    process = _start(["sweep", "sdm", "--out", out, *BIG, "--workers", workers], log)
-    try:
-        _wait_for_rows(store, process, log)
-        os.killpg(process.pid, signal.SIGKILL)  # the driver and its worker processes
-        process.wait(timeout=30)
-    finally:
-        _kill_group(process)
+    process = _signalled(["sweep", "sdm", "--out", out, *BIG, "--workers", workers], store, log,
+                         signal.SIGKILL)  # the driver and its worker processes
     assert process.returncode == -signal.SIGKILL
     _wait_until_group_is_gone(process.pid)
     at_kill = _count(store)
@@ -177,13 +185,8 @@ def test_ctrl_c_says_what_is_stored_and_resume_finishes_it(tmp_path: Path,
     """SIGINT to the process group, as a terminal's Ctrl-C sends it to the driver and workers."""
     out, log = tmp_path / "interrupted", tmp_path / "interrupted.log"
     store = out / "results.sqlite"
-    process = _start(["sweep", "sdm", "--out", out, *BIG, "--workers", 2], log)
-    try:
-        _wait_for_rows(store, process, log)
-        os.killpg(process.pid, signal.SIGINT)
-        process.wait(timeout=60)
-    finally:
-        _kill_group(process)
+    process = _signalled(["sweep", "sdm", "--out", out, *BIG, "--workers", 2], store, log,
+                         signal.SIGINT)
     _wait_until_group_is_gone(process.pid)
     stored = _count(store)
     text = log.read_text(errors="replace")
@@ -390,13 +393,7 @@ def test_sigkill_then_resume_gives_the_search_of_an_uninterrupted_run(
     reference, _ = search_reference
     out, log = tmp_path / "killed", tmp_path / "killed.log"
     store = out / "results.sqlite"
-    process = _start(["search", "sdm", "--out", out, *SEARCH], log)
-    try:
-        _wait_for_rows(store, process, log)
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait(timeout=30)
-    finally:
-        _kill_group(process)
+    _signalled(["search", "sdm", "--out", out, *SEARCH], store, log, signal.SIGKILL)
     at_kill = _count(store)
     assert 0 < at_kill < SEARCH_TOTAL, at_kill
     assert not (out / "search.json").exists()
