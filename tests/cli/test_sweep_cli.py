@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -466,6 +467,20 @@ def test_closing_reruns_a_row_and_writes_its_trajectory(tmp_path: Path,
                          "--out", tmp_path / "slip.json"))
     assert "slip (reproduces the stored row)" in result.stdout
     assert json.loads((tmp_path / "slip.json").read_text())["final"]["residual_norm"] is None
+
+
+def test_annealing_batches_are_the_batch_size_and_part_of_the_run(tmp_path: Path) -> None:
+    small = ("--evaluations", "6", "--approaches", "4", "--objects", "glass", "--out", tmp_path)
+    _ok(_invoke("search", "sdm", "--method", "anneal", "--batch-size", "3", *small))
+    result = _search_json(tmp_path)["result"]
+    assert result["settings"]["batch_size"] == 3
+    assert result["evaluations"] == 6
+    assert result["batches"] == 1 + math.ceil((6 - 1) / 3)  # the start alone, then rounds of 3
+    refused = _invoke("search", "sdm", "--method", "anneal", "--batch-size", "2", *small,
+                      "--resume")
+    assert refused.exit_code == 1 and "search.options" in refused.stderr
+    wrong = _invoke("search", "sdm", "--method", "gradient", "--batch-size", "2", *small)
+    assert wrong.exit_code == 1 and "--batch-size is an option of --method anneal" in wrong.stderr
 
 
 def test_a_search_on_a_dask_cluster_is_the_local_search(

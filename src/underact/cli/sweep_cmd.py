@@ -112,9 +112,12 @@ def search(
     workers: WorkersOption = 1,
     scheduler: SchedulerOption = None,
     local_cluster: LocalClusterOption = False,
+    batch_size: Annotated[int | None, typer.Option(
+        min=1, help="anneal: proposals per round, evaluated together (in parallel on the "
+                    "workers); the best of them is the Metropolis candidate. Default 1.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the search stored in OUT "
-                                         "(inputs, method, seed and --evaluations must "
-                                         "match).")] = False,
+                                         "(inputs, method, seed, --evaluations and "
+                                         "--batch-size must match).")] = False,
 ) -> None:
     """Continuous search over design parameters (annealing, Nelder–Mead, gradient)."""
     def run() -> int:
@@ -124,6 +127,7 @@ def search(
                           approaches=approaches, force=force, whole_space=True)
         return run_search_command(spec, SweepOptions(
             out=out, workers=workers, scheduler=scheduler, local_cluster=local_cluster,
-            resume=resume, parquet=False), method=method, evaluations=evaluations, seed=seed)
+            resume=resume, parquet=False), method=method, evaluations=evaluations, seed=seed,
+            batch_size=batch_size)
 
     guard(run)

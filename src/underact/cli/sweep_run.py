@@ -226,12 +226,15 @@ def _write_history(out: Path, names: tuple[str, ...], designs: np.ndarray,
 
 
 def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
-                       evaluations: int, seed: int) -> int:
+                       evaluations: int, seed: int, batch_size: int | None = None) -> int:
     """Continuous search (underact.design.search_run) into OUT, resumable like a sweep."""
     from underact.design.executors import describe_executor, open_executor
     from underact.design.search_run import open_search_store, run_search
     from underact.design.sweep_run import spec_pool
 
+    settings = {} if batch_size is None else {"batch_size": batch_size}
+    if settings and method != "anneal":
+        raise InputError(f"--batch-size is an option of --method anneal, not {method!r}")
     out = options.out
     make_folder(out)
     err = Console(stderr=True)
@@ -240,14 +243,15 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
             open_executor(workers=options.workers, scheduler=options.scheduler,
                           local_cluster=options.local_cluster) as executor, \
             open_search_store(spec, out / "results.sqlite", method=method, seed=seed,
-                              max_evaluations=evaluations, resume=options.resume) as store, \
+                              max_evaluations=evaluations, resume=options.resume,
+                              options=settings) as store, \
             eta_progress() as bar:
         err.print(f"search: {method}, at most {evaluations} designs × {pool.size} approaches "
                   f"on {describe_executor(executor)}", highlight=False, markup=False)
         job = bar.add_task("closing + analysis (budget)", total=evaluations * pool.size)
         run = run_search(spec, store, pool, executor=executor,
                          method=method, seed=seed,  # type: ignore[arg-type]
-                         max_evaluations=evaluations,
+                         max_evaluations=evaluations, options=settings,
                          progress=lambda count: bar.advance(job, count),
                          on_batch=lambda scores: bar.console.print(
                              f"  {len(scores)} designs evaluated, best so far "

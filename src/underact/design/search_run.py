@@ -22,7 +22,7 @@ parameter values differ from the design the search asks for is an error, never r
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,14 +81,16 @@ def search_space(spec: SweepSpec) -> SearchSpace:
 
 
 def open_search_store(spec: SweepSpec, path: Path, *, method: str, seed: int,
-                      max_evaluations: int, resume: bool) -> SweepStore:
-    """The store of one search (new, or resumed when inputs, method, seed and budget match).
+                      max_evaluations: int, resume: bool,
+                      options: Mapping[str, float] | None = None) -> SweepStore:
+    """The store of one search (new, or resumed when inputs, method, seed, budget, options match).
 
-    The budget is part of the run: annealing's schedule depends on it, so another budget would
-    ask for other designs.
+    ``options``: the method's settings, as given to :func:`run_search`. The budget is part of
+    the run: annealing's schedule depends on it, so another budget would ask for other designs.
     """
     inputs = {**spec.inputs(), "search": {"method": method, "seed": int(seed),
-                                          "max_evaluations": int(max_evaluations)}}
+                                          "max_evaluations": int(max_evaluations),
+                                          "options": dict(sorted((options or {}).items()))}}
     columns = [Column(name, kind) for name, kind in result_columns(spec)]  # type: ignore[arg-type]
     return SweepStore.open(path, run_hash=inputs_hash(inputs), inputs=inputs, columns=columns,
                            resume=resume)
@@ -228,18 +230,21 @@ class SearchRun:
 
 def run_search(spec: SweepSpec, store: SweepStore, pool: ApproachPool, *, executor: Executor,
                method: SearchMethod, seed: int, max_evaluations: int,
+               options: Mapping[str, float] | None = None,
                progress: Callable[[int], None] | None = None,
                on_batch: Callable[[list[DesignScore]], None] | None = None) -> SearchRun:
     """Search the spec's design box (:func:`search_space`), storing every evaluation.
 
-    ``store`` comes from :func:`open_search_store` with the same method, seed and budget; what
+    ``options`` are the method's settings (:func:`~underact.design.search.search`). ``store``
+    comes from :func:`open_search_store` with the same method, seed, budget and options; what
     it holds is read back, not recomputed (module docstring). ``progress`` and ``on_batch``:
     as for :class:`SweepObjective`.
     """
     start = time.perf_counter()
+    settings: dict[str, Any] = dict(options or {})
     objective = SweepObjective(spec, store, pool, executor=executor, progress=progress,
                                on_batch=on_batch)
     result = search(objective, search_space(spec), method=method, seed=seed,
-                    max_evaluations=max_evaluations)
+                    max_evaluations=max_evaluations, **settings)
     return SearchRun(result=result, objects=pool.objects, scores=tuple(objective.scores),
                      computed=objective.computed, seconds=time.perf_counter() - start)
