@@ -483,6 +483,16 @@ def test_annealing_batches_are_the_batch_size_and_part_of_the_run(tmp_path: Path
     assert wrong.exit_code == 1 and "--batch-size is an option of --method anneal" in wrong.stderr
 
 
+def test_a_search_of_a_hand_file_with_the_builtin_design_is_the_builtin_search(
+        tmp_path: Path, search_reference: tuple[Path, Result],
+        hand_files: tuple[Path, Path]) -> None:
+    reference, _ = search_reference
+    hand, design = hand_files
+    _ok(_invoke("search", hand, "--design", design, "--out", tmp_path, *SEARCH))
+    assert _rows(tmp_path) == _rows(reference)
+    assert _search_json(tmp_path)["result"] == _search_json(reference)["result"]
+
+
 def test_a_search_on_a_dask_cluster_is_the_local_search(
         tmp_path: Path, search_reference: tuple[Path, Result]) -> None:
     reference, _ = search_reference
