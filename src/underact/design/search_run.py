@@ -12,11 +12,12 @@ where an evaluation the analysis could not answer (verdict ``error``) counts as 
 is counted in :attr:`DesignScore.errors`.
 
 Rows go into a :class:`~underact.design.store.SweepStore` as each task completes, keyed by
-(evaluation index, grasp). A search is deterministic for its inputs, method, seed and budget,
-so a resumed search replays the same designs in the same order: :func:`run_search` takes what
-the store holds and computes only the rest, and an interrupted search (Ctrl-C, SIGKILL)
-resumed finishes with the history and rows of an uninterrupted one. A stored evaluation whose
-parameter values differ from the design the search asks for is an error, never reused.
+(evaluation index, grasp). A search is deterministic for its inputs, method, seed, budget and
+options, so a resumed search replays the same designs in the same order: :func:`run_search`
+takes what the store holds and computes only the rest, and an interrupted search (Ctrl-C,
+SIGKILL) resumed finishes with the history and rows of an uninterrupted one. A stored
+evaluation whose parameter values differ from the design the search asks for is an error,
+never reused.
 """
 
 from __future__ import annotations

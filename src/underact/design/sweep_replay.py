@@ -1,6 +1,7 @@
 """Re-run single evaluations of a finished sweep from its run folder (report pictures, debugging).
 
-A sweep's ``summary.json`` records every input (:meth:`SweepSpec.inputs`): the hand's source and
+A sweep's ``summary.json`` (a search's ``search.json``: its designs are then the ones it
+evaluated, :func:`run_design`) records every input (:meth:`SweepSpec.inputs`): the hand's source and
 fingerprint, the design space, the objects with their sha256, approaches, closing settings and
 force. :func:`spec_from_run` rebuilds the spec from it, looking for the hand and mesh files where
 they were named (relative names: from the current folder, the run folder, then its parent) and
