@@ -205,7 +205,8 @@ def _memory(evaluations: int, folder: Path) -> None:
     start = time.perf_counter()
     with open_executor(workers=1) as executor, \
             open_sweep_store(spec, folder / "memory.sqlite", resume=False) as store:
-        run = run_sweep(spec, store, executor=executor, pool=pool, evaluate=_stub_rows)
+        run = run_sweep(spec, store, executor=executor, pool=pool, evaluate=_stub_rows,
+                        first_touches=None)
         score_sweep(spec, store, pool)
         store.export_csv(folder / "memory.csv")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -148,3 +148,21 @@ def test_errors_are_counted_and_not_stable(spec: SweepSpec, reference: Any,
     assert first.stable == tuple(expected)
     assert again.to_dict()["errors"] == 2
     assert np.isclose(first.score, np.mean(np.array(expected) / APPROACHES))
+
+
+def test_each_blocks_first_touches_are_computed_once_per_search(
+        spec: SweepSpec, reference: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import underact.design.search_run as search_run
+
+    blocks: list[tuple[int, tuple[int, ...]]] = []
+    original = search_run.block_touches
+
+    def counted(task: Any) -> Any:
+        blocks.append((task.obj, task.approaches))
+        return original(task)
+
+    monkeypatch.setattr(search_run, "block_touches", counted)
+    run, rows = _search(spec, tmp_path / "results.sqlite")
+    assert sorted(blocks) == [(o, b) for o in range(2) for b in ((0, 1, 2), (3,))]
+    assert run.result.evaluations == reference[0].result.evaluations >= 3
+    assert rows == reference[1]

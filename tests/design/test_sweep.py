@@ -22,6 +22,9 @@ from underact.design.store import SweepStore
 from underact.design.sweep import (
     ApproachPool,
     SweepSpec,
+    SweepTask,
+    TouchTask,
+    block_touches,
     evaluate_task,
     parse_grid,
     result_columns,
@@ -345,6 +348,52 @@ def test_a_tasks_rows_do_not_depend_on_what_its_worker_ran_before(
     for order in (list(reversed(range(len(tasks)))), [5, 7, 0, *range(len(tasks))]):
         other = rows_in(list(dict.fromkeys(order)))
         assert [i for i in forward if other[i] != forward[i]] == [], order
+
+
+def test_every_design_has_the_rest_posture_of_the_base_hand() -> None:
+    """Why a block's first touches are shared by its designs: the grid sets moment arms and
+    stiffnesses, which leave the zero-force posture (clipped spring references) alone."""
+    from underact.analysis.closing import TendonMechanism
+
+    spec = _spec(grid="torque_ratio=0.2;1.0,stiffness_ratio=0.1;1.0")
+    base = TendonMechanism(spec.hand)
+    for values in spec.designs:
+        variant = sweep_module._grid_variant(spec.hand, spec.space, dict(zip(
+            (a.name for a in spec.grid), values.tolist(), strict=True)))
+        assert not np.array_equal(variant.joint_stiffness, spec.hand.joint_stiffness)
+        np.testing.assert_array_equal(TendonMechanism(variant).rest, base.rest)
+
+
+def test_first_touches_run_once_per_block_and_travel_with_the_tasks(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    spec = _spec(block=2)
+    carried: list[SweepTask] = []
+
+    def recording(task: SweepTask) -> list[tuple[Any, ...]]:
+        carried.append(task)
+        monkeypatch.setattr(sweep_module, "_CACHE", threading.local())  # nothing kept: a
+        return evaluate_task(task)  # task without touches would have to compute them
+
+    with open_sweep_store(spec, tmp_path / "shared.sqlite", resume=False) as store, \
+            open_executor(workers=1) as executor:
+        run_sweep(spec, store, executor=executor, evaluate=recording, designs_per_task=2)
+        shared = list(store.iter_rows())
+    assert shared == _run(spec, tmp_path / "own.sqlite", workers=1)
+    with open_sweep_store(spec, tmp_path / "unshared.sqlite", resume=False) as store, \
+            open_executor(workers=1) as executor:
+        run_sweep(spec, store, executor=executor, first_touches=None)
+        assert list(store.iter_rows()) == shared
+    assert len(carried) == 8  # 2 objects × 2 blocks × 2 groups
+    monkeypatch.setattr(sweep_module, "_CACHE", threading.local())
+    for task in carried:  # each its own block's, as a fresh worker computes them
+        assert task.touches == block_touches(TouchTask(spec, task.obj, task.approaches))
+    calls: list[TouchTask] = []
+    monkeypatch.setattr(sweep_module, "approach_until_contact", lambda *a, **k: calls.append(a))
+    evaluate_task(carried[-1])  # carried touches: no approach is run again
+    assert calls == []
+    bad = replace(carried[0], touches=carried[0].touches[:1])  # type: ignore[index]
+    with pytest.raises(InputError, match="carries 1 first touches for 2 approaches"):
+        evaluate_task(bad)
 
 
 def test_resume_computes_only_the_missing_blocks(tmp_path: Path) -> None:

@@ -3,7 +3,8 @@
 :class:`SweepObjective` scores a batch of designs the way a sweep scores its grid points: every
 approach of the pool is closed and analysed with the design, in the sweep's own tasks (one
 design on one block of an object's approaches, :func:`~underact.design.sweep.evaluate_task`),
-so the rows of a design equal the rows a sweep computes for the same parameter values. The
+so the rows of a design equal the rows a sweep computes for the same parameter values (and
+each block's first touches, which every design shares, are computed once per search). The
 score is the stable fraction averaged over objects,
 
     score = mean over objects o of (approaches of o stable throughout) / (approaches of o),
@@ -25,7 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import Executor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,10 +39,13 @@ from underact.design.sweep import (
     ApproachPool,
     SweepSpec,
     SweepTask,
+    TouchTask,
+    block_touches,
     evaluate_task,
     result_columns,
 )
 from underact.exceptions import InputError
+from underact.model.pose import Pose
 from underact.typed import FloatArray
 
 __all__ = ["DesignScore", "SearchRun", "SweepObjective", "open_search_store", "run_search",
@@ -125,14 +129,15 @@ class SweepObjective:
         self.scores: list[DesignScore] = []
         self.computed = 0
         self._object_of = np.repeat(np.arange(len(pool.objects)), np.diff(pool.offsets))
+        self._touches: dict[tuple[int, tuple[int, ...]], tuple[Pose | None, ...]] = {}
 
     def __call__(self, designs: FloatArray) -> FloatArray:
         """(n, d) designs [parameter units] → (n,) scores; their rows end up in the store."""
         first = len(self.scores)
         values = [tuple(float(v) for v in d) for d in np.atleast_2d(designs)]
         stored = [self._stored(first + i, v) for i, v in enumerate(values)]
-        tasks = [task for i, v in enumerate(values)
-                 for task in self._tasks(first + i, v, stored[i])]
+        tasks = self._with_touches([task for i, v in enumerate(values)
+                                    for task in self._tasks(first + i, v, stored[i])])
         for _, rows in stream_results(self.executor, evaluate_task, tasks,
                                       max_in_flight=self.max_in_flight):
             self.store.write(rows)
@@ -172,6 +177,15 @@ class SweepObjective:
                 if any(start + i not in stored for i in block):
                     tasks.append(SweepTask(self.spec, (index,), (values,), obj, block))
         return tasks
+
+    def _with_touches(self, tasks: list[SweepTask]) -> list[SweepTask]:
+        """``tasks`` carrying their blocks' first touches, computed once per search (as tasks)."""
+        missing = {(t.obj, t.approaches): TouchTask(self.spec, t.obj, t.approaches)
+                   for t in tasks if (t.obj, t.approaches) not in self._touches}
+        for block, found in stream_results(self.executor, block_touches, missing.values(),
+                                           max_in_flight=self.max_in_flight):
+            self._touches[block.obj, block.approaches] = found
+        return [replace(t, touches=self._touches[t.obj, t.approaches]) for t in tasks]
 
     def _score(self, index: int, values: tuple[float, ...]) -> DesignScore:
         rows = self.store.design_rows(index)

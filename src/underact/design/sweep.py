@@ -336,7 +336,9 @@ def result_columns(spec: SweepSpec) -> tuple[tuple[str, str], ...]:
 class SweepTask:
     """Some designs × one object × a block of that object's approaches (indices in the object).
 
-    ``designs`` are the row keys; ``values`` each design's parameter values (grid-axis order).
+    ``designs`` are the row keys; ``values`` each design's parameter values (grid-axis order);
+    ``touches`` the block's first touches (:func:`block_touches`, one per approach) when the
+    driver has them, else None and the worker computes them (and keeps them for its next task).
     """
 
     spec: SweepSpec
@@ -344,6 +346,7 @@ class SweepTask:
     values: tuple[tuple[float, ...], ...]
     obj: int
     approaches: tuple[int, ...]
+    touches: tuple[Pose | None, ...] | None = None
 
     def __repr__(self) -> str:
         span = f"{self.approaches[0]}–{self.approaches[-1]}" if self.approaches else "none"
@@ -378,6 +381,16 @@ def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None 
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise InputError(f"{name} must be an integer ≥ 1, got {value!r}")
     return _tasks(spec, pool, done, designs_per_task, slots)
+
+
+def touch_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None = None,
+                ) -> Iterator[TouchTask]:
+    """The first-touch tasks of the blocks with a row still to compute, in task order.
+
+    ``done``: as for :func:`sweep_tasks`.
+    """
+    for obj, block, _ in _pending_blocks(spec, pool, done):
+        yield TouchTask(spec, obj, block)
 
 
 def _tasks(spec: SweepSpec, pool: ApproachPool, done: np.ndarray | None,
@@ -419,6 +432,7 @@ class _WorkerCache:
     objects: list[MeshObject]
     scenes: dict[int, tuple[Scene, float]] = field(default_factory=dict)
     touches: dict[tuple[int, int], Pose | None] = field(default_factory=dict)
+    rest: FloatArray | None = None  # the zero-force posture, the same for every design
     designs: dict[tuple[tuple[str, ...], tuple[float, ...]], TendonMechanism] = field(
         default_factory=dict)  # keyed by the grid's names too: sweeps share a cache
 
@@ -477,18 +491,45 @@ def _collector_paused() -> Iterator[None]:
                 gc.enable()
 
 
-def _evaluate(task: SweepTask) -> list[tuple[Any, ...]]:
+@dataclass(frozen=True, slots=True)
+class TouchTask:
+    """The first touches of one block of one object's approaches (:func:`block_touches`)."""
+
+    spec: SweepSpec
+    obj: int
+    approaches: tuple[int, ...]
+
+
+def block_touches(task: TouchTask) -> tuple[Pose | None, ...]:
+    """Where each approach of the block first touches the object (None: it passes by).
+
+    At the hand's zero-force posture, the same for every design: moment arms and stiffnesses
+    leave the rest posture alone. What :func:`evaluate_task` computes when a task has none.
+    """
     spec = task.spec
     cache = _cache(spec)
     scene, reach = _scene(cache, spec, task.obj)
+    if cache.rest is None:
+        cache.rest = TendonMechanism(spec.hand).rest
+    obj = cache.objects[task.obj]
+    return tuple(_first_touch(cache, scene, reach, cache.rest, obj, (task.obj, i),
+                              cache.pool.approaches[task.obj][i], spec.closing.touch_distance)
+                 for i in task.approaches)
+
+
+def _evaluate(task: SweepTask) -> list[tuple[Any, ...]]:
+    spec = task.spec
+    cache = _cache(spec)
+    scene, _ = _scene(cache, spec, task.obj)
     obj = cache.objects[task.obj]
     approaches = [cache.pool.approaches[task.obj][i] for i in task.approaches]
     if not task.designs:
         return []
-    rest = _mechanism(cache, spec, task.values[0])  # first touches: every design's rest posture
-    touches = [_first_touch(cache, scene, reach, rest, obj, (task.obj, i), approach,
-                            spec.closing.touch_distance)
-               for i, approach in zip(task.approaches, approaches, strict=True)]
+    touches = task.touches if task.touches is not None else block_touches(
+        TouchTask(spec, task.obj, task.approaches))
+    if len(touches) != len(approaches):
+        raise InputError(f"{task!r} carries {len(touches)} first touches for "
+                         f"{len(approaches)} approaches")
     offset = cache.pool.offsets[task.obj]
     rows: list[tuple[Any, ...]] = []
     for design, values in zip(task.designs, task.values, strict=True):
@@ -599,15 +640,15 @@ def _grid_variant(hand: Hand, space: DesignSpace, values: Mapping[str, float]) -
     return design_variant(hand, gridded, [values[p.name] for p in gridded.parameters])
 
 
-def _first_touch(cache: _WorkerCache, scene: Scene, reach: float, mechanism: TendonMechanism,
+def _first_touch(cache: _WorkerCache, scene: Scene, reach: float, rest: FloatArray,
                  obj: MeshObject, key: tuple[int, int], approach: Approach,
                  touch_distance: float) -> Pose | None:
-    """The approach's first touch at the zero-force posture (design-independent, cached)."""
+    """The approach's first touch at the zero-force posture ``rest`` (design-independent)."""
     if key not in cache.touches:
         standoff = reach + _CLEARANCE
         depth = float(np.max(obj.bounds[1] - obj.bounds[0]))
         cache.touches[key] = approach_until_contact(
-            scene, approach.start_pose(standoff), approach.direction, mechanism.rest,
+            scene, approach.start_pose(standoff), approach.direction, rest,
             max_travel=standoff + depth + reach,
             settings=ClosingSettings(touch_distance=touch_distance))
     return cache.touches[key]

@@ -183,7 +183,7 @@ def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False
     scene, reach = _scene(cache, spec, obj_index)
     mechanism = _mechanism(cache, spec, values)
     approach = cache.pool.approaches[obj_index][index]
-    touch = _first_touch(cache, scene, reach, mechanism, obj, (obj_index, index), approach,
+    touch = _first_touch(cache, scene, reach, mechanism.rest, obj, (obj_index, index), approach,
                          spec.closing.touch_distance)
     if touch is None:
         return Replay(hand=mechanism.hand, obj=obj, approach=approach, design_values=values,

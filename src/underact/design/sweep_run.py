@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,11 +25,15 @@ from underact.design.sweep import (
     ApproachPool,
     SweepSpec,
     SweepTask,
+    TouchTask,
     approach_pool,
+    block_touches,
     evaluate_task,
     result_columns,
     sweep_tasks,
+    touch_tasks,
 )
+from underact.model.pose import Pose
 from underact.typed import FloatArray, IntArray
 
 __all__ = ["SweepRun", "SweepScores", "open_sweep_store", "run_sweep", "score_sweep"]
@@ -125,7 +129,9 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
               pool: ApproachPool | None = None, max_in_flight: int = 8,
               progress: Callable[[int, int], None] | None = None,
               evaluate: Callable[[SweepTask], list[tuple[Any, ...]]] = evaluate_task,
-              designs_per_task: int = DESIGNS_PER_TASK) -> SweepRun:
+              designs_per_task: int = DESIGNS_PER_TASK,
+              first_touches: Callable[[TouchTask], tuple[Pose | None, ...]] | None = block_touches,
+              ) -> SweepRun:
     """Compute every evaluation of ``spec`` not yet in ``store`` (module docstring).
 
     Parameters
@@ -146,6 +152,11 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     designs_per_task
         ≥ 1: designs per task (:func:`~underact.design.sweep.sweep_tasks`); the rows do not
         depend on it.
+    first_touches
+        The first touches of a block (:func:`~underact.design.sweep.block_touches`), which all
+        its designs share: they run first, one task per block with rows still to compute, and
+        each evaluation task carries its block's, so that no worker computes them again. None:
+        each task computes them on its worker (the rows are the same either way, tested).
     """
     start = time.perf_counter()
     pool = pool or spec_pool(spec)
@@ -156,8 +167,13 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     if progress is not None:
         progress(finished, total)
     computed = 0
-    tasks = sweep_tasks(spec, pool, done=done, designs_per_task=designs_per_task,
-                        slots=executor_slots(executor))
+    touches = {} if first_touches is None else {
+        (block.obj, block.approaches): found for block, found in stream_results(
+            executor, first_touches, touch_tasks(spec, pool, done=done),
+            max_in_flight=max_in_flight)}
+    tasks = (replace(task, touches=touches.get((task.obj, task.approaches)))
+             for task in sweep_tasks(spec, pool, done=done, designs_per_task=designs_per_task,
+                                     slots=executor_slots(executor)))
     del done
     for _, rows in stream_results(executor, evaluate, tasks, max_in_flight=max_in_flight):
         store.write(rows)
