@@ -80,10 +80,10 @@ def sweep(
     parquet: Annotated[bool, typer.Option("--parquet", help="Also export results.parquet "
                                           "(needs pyarrow).")] = False,
     designs_per_task: Annotated[int, typer.Option(
-        min=1, help="Most designs per task on each block of 50 approaches (they share its "
-                    "first touches); fewer gives more, smaller tasks for many workers. With "
-                    "several workers the last tasks get fewer by themselves, so the workers "
-                    "finish together. The results do not depend on it.")] = 10,
+        min=1, help="Most designs per task on each block of 50 approaches; fewer gives more, "
+                    "smaller tasks for many workers. With several workers the last tasks get "
+                    "fewer by themselves, so the workers finish together. The results do not "
+                    "depend on it.")] = 10,
 ) -> None:
     """Grid search over design parameters, closing and analysing every approach (§4.1)."""
     def run() -> int:

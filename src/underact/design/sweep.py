@@ -7,8 +7,9 @@ analysis at every contact event and at full force. One evaluation = one (design,
 one row in the results store.
 
 The approach's first touch does not depend on the design (design-file parameters change moment
-arms and stiffnesses, not geometry or rest angles), so each worker computes it once per approach
-and reuses it for every design.
+arms and stiffnesses, not geometry or rest angles), so :func:`~underact.design.sweep_run.run_sweep`
+computes each block's once, as a task of its own (:func:`block_touches`), and every evaluation
+task of the block carries them.
 
 Score (the paper's Fig 3): for each object, the number of approaches *stable throughout* per
 design, divided by that object's largest count over the designs (so each object's map spans
@@ -16,9 +17,9 @@ design, divided by that object's largest count over the designs (so each object'
 in grid order on ties).
 
 Work is split into tasks of up to :data:`DESIGNS_PER_TASK` designs × one object × a block of
-approaches (the designs share the block's first touches); a task carries only the small
-:class:`SweepSpec` and indices, and workers rebuild hands, scenes and approaches from them
-(cached per process).
+approaches; a task carries only the small :class:`SweepSpec`, indices and the block's first
+touches (poses), and workers rebuild hands, scenes and approaches from them (cached per
+process).
 """
 
 from __future__ import annotations
@@ -355,7 +356,7 @@ class SweepTask:
 
 
 DESIGNS_PER_TASK = 10
-"""Designs a sweep task runs on its block (they share the block's first touches)."""
+"""Designs a sweep task runs on its block (at most)."""
 
 
 def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None = None,
@@ -364,8 +365,7 @@ def sweep_tasks(spec: SweepSpec, pool: ApproachPool, *, done: np.ndarray | None 
 
     Tasks are the fixed blocks of ``spec.block`` consecutive approaches of one object, each with
     up to ``designs_per_task`` designs in grid order, object-major then block (a worker keeps one
-    scene hot, and a block's first touches, which every design shares, are computed once per
-    task rather than once per design on whichever worker gets it). A (design, block) runs whole
+    scene hot). A (design, block) runs whole
     or not at all — the analyses of a design's block are batched, so its composition is part of
     the result (to the last bit) — and is left out when every row of it is stored; a run writes
     each task in one transaction, so a resumed run recomputes nothing that was stored. How
