@@ -386,6 +386,11 @@ def test_search_reports_the_running_best_and_stores_every_evaluation(
                                     for o in ("glass", "mug")]
         assert design["score"] == values[k] == sum(design["stable"]) / 16
     assert document["computed_now"] == SEARCH_TOTAL and document["errors"] == 0
+    table = result.stdout.split("Best evaluated designs")[1].splitlines()
+    best = max(range(len(values)), key=lambda k: (values[k], -k))
+    first_row = [cell.strip() for cell in table[4].strip("│ ").split("│")]
+    assert first_row == [str(best), *(f"{v:.4g}" for v in document["designs"][best]["values"]),
+                         *map(str, document["designs"][best]["stable"]), f"{values[best]:.3f}"]
 
 
 @pytest.mark.slow

@@ -211,6 +211,17 @@ def _print_scores(scores: SweepScores, run: Any) -> None:
                   "(verdict 'error' in results.csv)[/yellow]")
 
 
+def _print_best_designs(run: Any, names: tuple[str, ...]) -> None:
+    """The search's five best evaluated designs with their stable approaches per object."""
+    table = Table(title="Best evaluated designs (mean stable fraction over objects)")
+    for name in ("evaluation", *names, *run.objects, "score"):
+        table.add_column(escape(name), justify="right")
+    for score in sorted(run.scores, key=lambda s: (-s.score, s.index))[:5]:
+        table.add_row(str(score.index), *(f"{v:.4g}" for v in score.values),
+                      *(str(v) for v in score.stable), f"{score.score:.3f}")
+    console().print(table)
+
+
 def _write_history(out: Path, names: tuple[str, ...], designs: np.ndarray,
                    values: np.ndarray) -> None:
     """history.csv (every evaluated design, its objective, the best so far) and history.png."""
@@ -266,6 +277,7 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
 
     write_json_atomic(out / "approaches.json", approach_file_document(
         spec.objects, spec.approaches_per_object, spec.rolls))
+    _print_best_designs(run, result.space.names)
     console().print(result.summary(), highlight=False, markup=False)
     stored = result.evaluations * pool.size - run.computed
     rate = f" ({run.computed / run.seconds:.0f} evaluations/s)" if run.computed else ""
