@@ -235,7 +235,7 @@ def test_compiled_closing_equals_the_python_stepping() -> None:
         for design in spec.designs:
             mechanism = sweep_module._mechanism(cache, spec, tuple(float(v) for v in design))
             for index, approach in enumerate(cache.pool.approaches[obj]):
-                touch = sweep_module._first_touch(cache, scene, reach, mechanism,
+                touch = sweep_module._first_touch(cache, scene, reach, mechanism.rest,
                                                   cache.objects[obj], (obj, index), approach,
                                                   spec.closing.touch_distance)
                 if touch is None:
