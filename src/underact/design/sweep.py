@@ -62,9 +62,10 @@ from underact.model.scene import Scene
 from underact.typed import FloatArray
 
 __all__ = ["DESIGNS_PER_TASK", "RESULT_FIELDS", "ApproachPool", "GridAxis", "ObjectSpec",
-           "SweepSpec", "SweepTask", "approach_pool", "design_grid", "evaluate_task", "grid_space",
-           "missed_outcome", "parse_grid", "result_columns", "row_grasp_id", "row_grasps",
-           "row_is_stable", "row_outcome", "sweep_tasks"]
+           "SweepSpec", "SweepTask", "TouchTask", "approach_pool", "block_touches", "design_grid",
+           "evaluate_task", "grid_space", "missed_outcome", "parse_grid", "result_columns",
+           "row_grasp_id", "row_grasps", "row_is_stable", "row_outcome", "sweep_tasks",
+           "touch_tasks"]
 
 _CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
 _MAX_AXIS_VALUES = 10_000  # per grid axis: a mistyped step must not exhaust memory
