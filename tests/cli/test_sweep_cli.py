@@ -544,6 +544,10 @@ def test_closing_refuses_a_row_it_does_not_reproduce(tmp_path: Path,
     assert "max_unbalanced" in result.stderr and not (tmp_path / "c.json").exists()
     result = _invoke("closing", run, "--design", 99, "--grasp", 0)
     assert result.exit_code == 1 and "not in this sweep" in result.stderr
+    (run / "summary.json").unlink()  # as an interrupted run leaves it
+    result = _invoke("closing", run, "--design", 0, "--grasp", 0)
+    assert result.exit_code == 1 and "has not finished" in result.stderr
+    assert "--resume" in result.stderr
 
 
 def test_view_of_a_sweep_run_shows_one_designs_rows_as_they_were_computed(

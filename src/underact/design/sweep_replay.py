@@ -96,6 +96,9 @@ def spec_from_run(run: Path) -> SweepSpec:
         the rebuilt spec does not reproduce.
     """
     path = run / ("search.json" if is_search_run(run) else "summary.json")
+    if not path.exists() and (run / "results.sqlite").exists():
+        raise InputError(f"{run}: the run has not finished (results.sqlite but no summary.json "
+                         "or search.json); run its command again with --resume to finish it")
     try:
         inputs: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))["inputs"]
     except (OSError, ValueError, KeyError, TypeError) as err:
