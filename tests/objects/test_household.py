@@ -32,6 +32,22 @@ def _inside_any(parts: tuple[CollisionPart, ...], points: np.ndarray) -> np.ndar
     return inside
 
 
+def test_each_call_gives_its_own_mesh_of_the_same_object(objects: dict[str, MeshObject]) -> None:
+    """The geometry is generated once per process; a caller that changes its mesh (against the
+    contract) must not change what the next caller gets."""
+    first = objects["mug"]
+    again = builtin_object("mug")
+    assert again is not first and again.mesh is not first.mesh
+    np.testing.assert_array_equal(again.mesh.vertices, first.mesh.vertices)
+    np.testing.assert_array_equal(again.mesh.faces, first.mesh.faces)
+    assert (again.sha256, again.explicit_parts) == (first.sha256, first.explicit_parts)
+    np.testing.assert_array_equal(again.center_of_mass, first.center_of_mass)
+    again.mesh.apply_translation([0.1, 0.0, 0.0])
+    third = builtin_object("mug")
+    np.testing.assert_array_equal(third.mesh.bounds, first.mesh.bounds)
+    assert np.allclose(third.mesh.bounds.sum(axis=0), 0.0)  # still centred on its box
+
+
 def test_the_set_has_the_papers_five_and_ten_more() -> None:
     names = set(builtin_names())
     assert PAPER_FIVE <= names

@@ -36,6 +36,7 @@ Geometry and collision parts
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -366,6 +367,9 @@ def _shifted(part: CollisionPart, shift: FloatArray) -> CollisionPart:
 def builtin_object(name: str) -> MeshObject:
     """Build a built-in object (object frame: bounding-box centre, see the module docstring).
 
+    The geometry is generated once per process; every call returns a new object with its own
+    copy of the surface mesh (the collision parts are immutable and shared).
+
     Raises
     ------
     InputError
@@ -377,10 +381,16 @@ def builtin_object(name: str) -> MeshObject:
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise InputError(f"unknown built-in object {name!r}; built-ins: "
                          f"{format_choices(BUILTIN_OBJECTS)}{hint}")
-    mesh, parts = spec.build()
+    mesh, parts, sha256 = _generated(name)
+    return MeshObject(name=name, source=f"builtin:{name}", sha256=sha256, unit="m",
+                      mesh=mesh.copy(), mu=spec.mu, size_mm=spec.size_mm,
+                      description=spec.description, explicit_parts=parts)
+
+
+@functools.cache
+def _generated(name: str) -> tuple[trimesh.Trimesh, tuple[CollisionPart, ...], str]:
+    """The centred surface (kept here: callers get copies), its parts and its sha256."""
+    mesh, parts = BUILTIN_OBJECTS[name].build()
     shift = -0.5 * (mesh.bounds[0] + mesh.bounds[1])
     mesh.apply_translation(shift)
-    return MeshObject(name=name, source=f"builtin:{name}",
-                      sha256=mesh_sha256(mesh.vertices, mesh.faces), unit="m", mesh=mesh,
-                      mu=spec.mu, size_mm=spec.size_mm, description=spec.description,
-                      explicit_parts=tuple(_shifted(p, shift) for p in parts))
+    return mesh, tuple(_shifted(p, shift) for p in parts), mesh_sha256(mesh.vertices, mesh.faces)
