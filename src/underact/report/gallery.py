@@ -45,8 +45,10 @@ def sweep_pictures(run: Path, grasps: Sequence[GalleryGrasp], scratch: Path) -> 
         if match is None:
             continue
         row = int(match.group(2)), int(match.group(3))
-        values = run_design(run, spec, row[0])[1] if search else None
-        again = replays[row] = replays.get(row) or replay(spec, *row, values=values)
+        if row not in replays:
+            values = run_design(run, spec, row[0])[1] if search else None
+            replays[row] = replay(spec, *row, values=values)
+        again = replays[row]
         path = scratch / f"sweep_{number:03d}.png"
         if _draw_replay(again, path, closing=match.group(1) is not None,
                         title=f"{entry.object}, approach {entry.approach}"):
