@@ -103,7 +103,8 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 def _note_on_interrupt(store_path: Path) -> Iterator[None]:
     """On Ctrl-C: say what is stored and how to go on, then exit with :data:`EXIT_INTERRUPTED`.
 
-    Enter it before the executor and the store, so that both are closed when it speaks.
+    It wraps a whole command (computing and writing the outputs), outside the executor and the
+    store, so that both are closed when it speaks.
     """
     try:
         yield
@@ -127,6 +128,11 @@ def _whole_space_grid(space: Any) -> str:
 
 def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     """Run (or resume) the sweep into OUT and write its summary, tables and figure."""
+    with _note_on_interrupt(options.out / "results.sqlite"):
+        return _sweep_command(spec, options)
+
+
+def _sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     from underact.design.executors import describe_executor, executor_slots, open_executor
     from underact.design.sweep_run import open_sweep_store, run_sweep, score_sweep, spec_pool
 
@@ -135,9 +141,8 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     err = Console(stderr=True)
     pool = spec_pool(spec)
     store_path = out / "results.sqlite"
-    with _note_on_interrupt(store_path), \
-            open_executor(workers=options.workers, scheduler=options.scheduler,
-                          local_cluster=options.local_cluster) as executor, \
+    with open_executor(workers=options.workers, scheduler=options.scheduler,
+                       local_cluster=options.local_cluster) as executor, \
             open_sweep_store(spec, store_path, resume=options.resume) as store, \
             eta_progress() as bar:
         where = describe_executor(executor)
@@ -239,6 +244,13 @@ def _write_history(out: Path, names: tuple[str, ...], designs: np.ndarray,
 def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
                        evaluations: int, seed: int, batch_size: int | None = None) -> int:
     """Continuous search (underact.design.search_run) into OUT, resumable like a sweep."""
+    with _note_on_interrupt(options.out / "results.sqlite"):
+        return _search_command(spec, options, method=method, evaluations=evaluations,
+                               seed=seed, batch_size=batch_size)
+
+
+def _search_command(spec: SweepSpec, options: SweepOptions, *, method: str, evaluations: int,
+                    seed: int, batch_size: int | None) -> int:
     from underact.design.executors import describe_executor, open_executor
     from underact.design.search_run import open_search_store, run_search
     from underact.design.sweep_run import spec_pool
@@ -250,9 +262,8 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
     make_folder(out)
     err = Console(stderr=True)
     pool = spec_pool(spec)
-    with _note_on_interrupt(out / "results.sqlite"), \
-            open_executor(workers=options.workers, scheduler=options.scheduler,
-                          local_cluster=options.local_cluster) as executor, \
+    with open_executor(workers=options.workers, scheduler=options.scheduler,
+                       local_cluster=options.local_cluster) as executor, \
             open_search_store(spec, out / "results.sqlite", method=method, seed=seed,
                               max_evaluations=evaluations, resume=options.resume,
                               options=settings) as store, \

@@ -21,6 +21,7 @@ this with a real scheduler). A task that kills several workers in turn fails wit
 from __future__ import annotations
 
 import queue
+import signal
 import time
 from collections.abc import Callable, Generator, Iterable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
@@ -121,9 +122,18 @@ def open_executor(*, workers: int = 1, scheduler: str | None = None,
             yield pool
 
 
+def _ignore_interrupts() -> None:
+    """Worker initializer: leave Ctrl-C to the driver, which stops the workers.
+
+    A terminal's Ctrl-C reaches the whole process group; a worker hit while idle would die and
+    print a traceback, and one hit in a task would send a KeyboardInterrupt back as its result.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 @contextmanager
 def _process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    pool = ProcessPoolExecutor(max_workers=workers)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_interrupts)
     clean = False
     try:
         yield pool
