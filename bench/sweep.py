@@ -28,12 +28,17 @@ this machine gives this very workload when nothing is shared. The 2-worker sweep
 that is the share the executor (task shipping, result streaming, the driver's writes and the
 uneven tail) leaves of it.
 
+``--interleaved PAIRS`` measures only the 1 → 2 scaling, from short sweeps of the same work run
+in turn on a warm 1-worker and a warm 2-worker pool of one process (ABBA order), so that each
+pair of adjacent sweeps meets the same spell of the machine: the median of the pairs' ratios.
+
     .venv/bin/python bench/sweep.py                  # 10 designs × 200 approaches × 5 objects
     .venv/bin/python bench/sweep.py --repeat 3       # 3 rounds of fresh runs; medians
     .venv/bin/python bench/sweep.py --quick          # 4 designs × 50 approaches
     .venv/bin/python bench/sweep.py --designs 20 --approaches 100 --workers serial 1 2
     .venv/bin/python bench/sweep.py --memory 1000000  # driver peak RSS for 10^6 (stub) rows
     .venv/bin/python bench/sweep.py --ceiling-only   # only the machine's 1 → 2 process ceiling
+    .venv/bin/python bench/sweep.py --interleaved 30 --designs 4  # scaling from 30 ABBA pairs
 """
 
 from __future__ import annotations
@@ -164,6 +169,59 @@ def _measure(workers: str, designs: int, approaches: int, folder: Path) -> dict[
             "total_rate": (timed.computed + warm.computed) / total}
 
 
+def _interleaved(pairs: int, designs: int, approaches: int, folder: Path) -> dict[str, Any]:
+    """1 → 2 worker scaling from short sweeps alternating between two warm executors.
+
+    One process holds a 1-worker and a 2-worker process pool, warms both (an untimed sweep on
+    each, so every worker has loaded every object), then runs the same sweep (fresh store each
+    time) ``pairs`` times on each, in ABBA order: 1 2, 2 1, 1 2, … A slow spell of the machine
+    that lasts longer than a pair hits both of its sweeps alike, and a drift within a pair
+    cancels over two pairs. Returns every sweep's rate and each pair's 2/1 ratio.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from underact.design.sweep_run import open_sweep_store, run_sweep, spec_pool
+
+    spec, _ = _studies(designs, approaches)
+    pool = spec_pool(spec)
+    runs = 0
+
+    def rate(executor: ProcessPoolExecutor, count: int) -> float:
+        nonlocal runs
+        runs += 1
+        with open_sweep_store(spec, folder / f"run{runs}.sqlite", resume=False) as store:
+            return run_sweep(spec, store, executor=executor, pool=pool,
+                             max_in_flight=4 * count).rate
+
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    with ProcessPoolExecutor(max_workers=1) as one, ProcessPoolExecutor(max_workers=2) as two:
+        executors = {1: one, 2: two}
+        for count, executor in executors.items():
+            rate(executor, count)  # warm-up
+        for pair in range(pairs):
+            for count in ((1, 2) if pair % 2 == 0 else (2, 1)):
+                rates[count].append(rate(executors[count], count))
+    ratios = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
+    return {"evaluations": len(spec.designs) * pool.size, "rates": rates, "ratios": ratios}
+
+
+def _print_interleaved(result: dict[str, Any]) -> None:
+    def quartiles(values: list[float]) -> tuple[float, float, float]:
+        ordered = sorted(values)
+        n = len(ordered)
+        return ordered[n // 4], ordered[n // 2], ordered[(3 * n) // 4]
+
+    for count in (1, 2):
+        low, median, high = quartiles(result["rates"][count])
+        print(f"{count} worker process(es): median {median:.0f} /s (quartiles {low:.0f}–"
+              f"{high:.0f}) over {len(result['rates'][count])} sweeps of "
+              f"{result['evaluations']} evaluations")
+    low, median, high = quartiles(result["ratios"])
+    print(f"scaling 1 → 2 worker processes, interleaved: ×{median:.2f} median of "
+          f"{len(result['ratios'])} adjacent pairs (quartiles ×{low:.2f}–×{high:.2f}; "
+          f"all: {', '.join(f'{r:.2f}' for r in result['ratios'])})")
+
+
 def _fresh_process(workers: str, designs: int, approaches: int) -> dict[str, Any]:
     """One configuration measured in a new Python process (JSON on its last stdout line)."""
     command = [sys.executable, __file__, "--one", workers, "--designs", str(designs),
@@ -232,6 +290,10 @@ def main() -> None:
                         help="only measure the machine's 1 → 2 process scaling ceiling")
     parser.add_argument("--no-ceiling", action="store_true",
                         help="skip the machine-ceiling measurement (about 10 s per repeat)")
+    parser.add_argument("--interleaved", type=int, metavar="PAIRS",
+                        help="only measure the 1 → 2 worker scaling from PAIRS pairs of short "
+                             "sweeps (--designs × --approaches each) alternating between a warm "
+                             "1-worker and a warm 2-worker pool, in one process")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--memory", type=int, metavar="N",
@@ -249,6 +311,16 @@ def main() -> None:
         return
     if args.reference:
         print(_reference(args.reference, args.designs, args.approaches))
+        return
+    if args.interleaved:
+        print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+              f"Python {platform.python_version()}; {args.interleaved} interleaved pairs of "
+              f"{args.designs} designs × {args.approaches} approaches × 5 objects")
+        with tempfile.TemporaryDirectory() as folder:
+            result = _interleaved(args.interleaved, args.designs, args.approaches, Path(folder))
+        _print_interleaved(result)
+        if args.json:
+            args.json.write_text(json.dumps({"interleaved": result}, indent=2) + "\n")
         return
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"Python {platform.python_version()}")

@@ -63,3 +63,20 @@ def test_pool_bench_runs_quick(monkeypatch: pytest.MonkeyPatch,
     assert module.main(["--quick", "--workers", "1", "--no-linf", "--spacing", "0.05"]) == 0
     out = capsys.readouterr().out
     assert "approaches/s" in out and "per object" in out
+
+
+@pytest.mark.slow
+def test_sweep_bench_interleaved_pairs(tmp_path: Path) -> None:
+    import json
+    import subprocess
+
+    numbers = tmp_path / "interleaved.json"
+    done = subprocess.run([sys.executable, str(BENCH.parent / "sweep.py"), "--interleaved", "2",
+                           "--designs", "1", "--approaches", "10", "--json", str(numbers)],
+                          capture_output=True, text=True, timeout=300, check=True)
+    result = json.loads(numbers.read_text())["interleaved"]
+    assert result["evaluations"] == 1 * 10 * 5
+    assert [len(result["rates"][k]) for k in ("1", "2")] == [2, 2]
+    ratios = [b / a for a, b in zip(result["rates"]["1"], result["rates"]["2"], strict=True)]
+    assert result["ratios"] == pytest.approx(ratios)
+    assert "median of 2 adjacent pairs" in done.stdout
