@@ -10,7 +10,43 @@ from typing import Any
 
 from underact.exceptions import InputError
 
-__all__ = ["write_json_atomic", "write_text_atomic"]
+__all__ = ["sibling_temp_file", "write_json_atomic", "write_text_atomic"]
+
+def _file_mode() -> int:
+    """The mode ``open()`` gives a new file now: 0o666 less the process's umask."""
+    return 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    try:  # Linux states it; reading it elsewhere means setting it (briefly) and putting it back
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return umask
+
+
+def sibling_temp_file(path: Path, suffix: str) -> tuple[int, Path]:
+    """A new temporary file next to ``path`` (open descriptor, path) with a normal file's mode.
+
+    ``tempfile.mkstemp`` makes it private (0600), which would survive the rename into place
+    and keep a run's results from the collaborators a umask of 022 lets read them.
+
+    Raises
+    ------
+    OSError
+        The folder does not exist or is not writable.
+    """
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        os.fchmod(fd, _file_mode())
+    except OSError:
+        pass  # a file system without modes: keep what it gave
+    return fd, Path(name)
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
@@ -23,7 +59,7 @@ def write_text_atomic(path: str | Path, text: str) -> None:
     """
     path = Path(path)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        fd, tmp = sibling_temp_file(path, ".tmp")
     except OSError as err:
         raise InputError(f"{path}: cannot write here: {err.strerror or err}") from err
     replaced = False
@@ -38,7 +74,7 @@ def write_text_atomic(path: str | Path, text: str) -> None:
         raise InputError(f"{path}: cannot write: {err.strerror or err}") from err
     finally:
         if not replaced:
-            Path(tmp).unlink(missing_ok=True)
+            tmp.unlink(missing_ok=True)
 
 
 def write_json_atomic(path: str | Path, document: Any) -> None:

@@ -27,7 +27,6 @@ import json
 import os
 import re
 import sqlite3
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -39,6 +38,7 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
+from underact.atomic import sibling_temp_file
 from underact.exceptions import InputError, MissingDependency
 from underact.typed import BoolArray
 
@@ -121,15 +121,20 @@ def _jsonable(value: Any) -> Any:
 class SweepStore:
     """An open results store (module docstring). Use :meth:`open` or :meth:`open_read_only`.
 
-    Also a context manager that closes the connection on exit.
+    Also a context manager that closes the connection on exit. A store that :meth:`open`
+    created is removed again when the block ends with an exception before any row was written
+    (an input refused by the first task, a Ctrl-C during start-up), so that the same command,
+    corrected, can run again without --resume.
     """
 
-    __slots__ = ("_conn", "_insert", "_read_only", "columns", "inputs", "path", "run_hash")
+    __slots__ = ("_conn", "_created", "_insert", "_read_only", "columns", "inputs", "path",
+                 "run_hash")
 
     def __init__(self, conn: sqlite3.Connection, *, path: Path, run_hash: str,
                  inputs: dict[str, Any], columns: tuple[Column, ...], read_only: bool) -> None:
         self._conn = conn
         self._read_only = read_only
+        self._created = False  # by this open(): removed again if the run dies with no row
         self.path = path
         """The store file."""
         self.run_hash = run_hash
@@ -177,13 +182,14 @@ class SweepStore:
         columns = tuple(columns)
         _check_columns(columns)
         inputs_text = canonical_json(dict(inputs))
-        if path.exists():
-            if not resume:
-                raise InputError(f"{path}: a sweep store already exists here; pass --resume to "
-                                 "continue it, or choose another --out")
-        else:
+        created = not path.exists()
+        if not created and not resume:
+            raise InputError(f"{path}: a sweep store already exists here; pass --resume to "
+                             "continue it, or choose another --out")
+        if created:
             _create(path, run_hash=run_hash, inputs_text=inputs_text, columns=columns)
         store = cls._attach(path, read_only=False)
+        store._created = created
         try:
             _check_same_run(store, path, columns=columns, run_hash=run_hash,
                             inputs_text=inputs_text)
@@ -244,7 +250,17 @@ class SweepStore:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
+        empty = exc_type is not None and self._created and self._is_empty()
         self.close()
+        if empty:
+            for suffix in ("", "-wal", "-shm"):
+                Path(f"{self.path}{suffix}").unlink(missing_ok=True)
+
+    def _is_empty(self) -> bool:
+        try:
+            return self.count() == 0
+        except sqlite3.Error:
+            return False
 
     # ---- reading -------------------------------------------------------------------------
 
@@ -457,12 +473,11 @@ def _create(path: Path, *, run_hash: str, inputs_text: str, columns: tuple[Colum
             "created_at": datetime.now(UTC).isoformat(timespec="seconds"),
             "underact_version": __version__}
     try:
-        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".creating", dir=path.parent)
+        fd, tmp = sibling_temp_file(path, ".creating")
     except OSError as err:
         raise InputError(f"{path}: cannot create a sweep store here: "
                          f"{err.strerror or err}") from err
     os.close(fd)
-    tmp = Path(name)
     try:
         conn = _connect(tmp, read_only=False)
         try:
@@ -518,20 +533,38 @@ def _read_meta(conn: sqlite3.Connection, path: Path) -> dict[str, str]:
 
 def _check_same_run(store: SweepStore, path: Path, *, columns: tuple[Column, ...],
                     run_hash: str, inputs_text: str) -> None:
-    if store.columns != columns:
-        def listed(cols: tuple[Column, ...]) -> str:
-            return ", ".join(f"{c.name} {c.kind}" for c in cols) or "(none)"
-        raise InputError(f"{path}: the store has the columns ({listed(store.columns)}), "
-                         f"this run writes ({listed(columns)}); choose another --out")
-    if store.run_hash == run_hash:
+    if store.columns == columns and store.run_hash == run_hash:
         return
-    differing = _differences(store.inputs, json.loads(inputs_text))
+    inputs = json.loads(inputs_text)
+    differing = _differences(store.inputs, inputs)
+    if store.columns != columns:
+        raise InputError(f"{path}: {_other_columns(store, columns, inputs, differing)}")
     what = (f"the inputs differ in: {', '.join(differing[:12])}"
             + (f" and {len(differing) - 12} more" if len(differing) > 12 else "")
             if differing else "the recorded inputs are equal but the run hash differs "
             f"(stored {store.run_hash[:12]}…, now {run_hash[:12]}…)")
     raise InputError(f"{path}: holds results of another run, so it cannot be resumed: {what}; "
                      "choose another --out for the new run")
+
+
+def _other_columns(store: SweepStore, columns: tuple[Column, ...], inputs: Mapping[str, Any],
+                   differing: list[str]) -> str:
+    """Why a store with other columns cannot take this run's rows, in the user's terms."""
+    def kind(document: Mapping[str, Any]) -> str:
+        return "search" if "search" in document else "sweep"
+
+    stored_names = [c.name for c in store.columns]
+    names = [c.name for c in columns]
+    if kind(store.inputs) != kind(inputs):
+        return (f"holds a {kind(store.inputs)} run, not a {kind(inputs)}; resume it with "
+                f"'underact {kind(store.inputs)} ... --resume', or choose another --out")
+    if sorted(stored_names) == sorted(names):
+        grid = [n for n in stored_names if n in store.inputs.get("grid", {})] or stored_names
+        return (f"the stored run has its design parameters in another order ({', '.join(grid)}"
+                "); give them in that order to resume it, or choose another --out")
+    listed = ", ".join(differing[:12]) or "its value columns"
+    return (f"holds results of another run, so it cannot be resumed: the inputs differ in: "
+            f"{listed}; choose another --out for the new run")
 
 
 def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
@@ -585,11 +618,10 @@ def _transaction(conn: sqlite3.Connection) -> Iterator[None]:
 def _atomic_output(path: Path) -> Iterator[Path]:
     """A temporary path next to ``path``; on success it is fsynced and renamed to ``path``."""
     try:
-        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        fd, tmp = sibling_temp_file(path, ".tmp")
     except OSError as err:
         raise InputError(f"{path}: cannot write here: {err.strerror or err}") from err
     os.close(fd)
-    tmp = Path(name)
     try:
         yield tmp
         fd = os.open(tmp, os.O_RDONLY)

@@ -30,7 +30,6 @@ import hashlib
 import importlib.metadata
 import json
 import os
-import tempfile
 import warnings
 import zipfile
 from pathlib import Path
@@ -40,6 +39,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from underact.atomic import sibling_temp_file
 from underact.exceptions import GeometryError, InputError, MissingDependency
 from underact.model.collision import CollisionPart, mesh_sha256
 from underact.warnings import CacheWarning
@@ -185,10 +185,10 @@ def _write_cache(path: Path, parts: tuple[CollisionPart, ...]) -> None:
     for i, part in enumerate(parts):
         arrays[f"vertices_{i}"] = part.vertices
         arrays[f"faces_{i}"] = np.asarray(part.faces, dtype=np.int64)
-    tmp: str | None = None
+    tmp: Path | None = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+        fd, tmp = sibling_temp_file(path, ".tmp")
         with os.fdopen(fd, "wb") as handle:
             np.savez(handle, **arrays)
             handle.flush()
@@ -200,4 +200,4 @@ def _write_cache(path: Path, parts: tuple[CollisionPart, ...]) -> None:
                       f"{err.strerror or err}", CacheWarning, stacklevel=3)
     finally:
         if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
+            tmp.unlink(missing_ok=True)
