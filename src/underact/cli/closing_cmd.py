@@ -53,6 +53,8 @@ def closing(
         )
         from underact.exceptions import InputError
 
+        if png is not None and png.suffix.lower() != ".png":
+            raise InputError(f"--png {png}: the picture is a PNG; give a file name ending in .png")
         spec = spec_from_run(run_folder)
         with SweepStore.open_read_only(run_folder / "results.sqlite") as store:
             stored = store.row(design, grasp)
@@ -76,7 +78,11 @@ def closing(
 
             plot_closing_snapshots(again.hand, again.obj.collision_parts(), again.closing.trace,
                                    png, title=f"{again.obj.name}, design {design}, grasp {grasp}")
-        written = [str(p) for p in (out, png) if p is not None]
+        elif png is not None:
+            Console(stderr=True).print(f"{png} not drawn: the approach touched nothing, so there "
+                                       "is no closing to draw", highlight=False, markup=False)
+        drawn = png if again.closing is not None else None
+        written = [str(p) for p in (out, drawn) if p is not None]
         if written:
             Console(stderr=True).print(f"wrote {', '.join(written)}", highlight=False,
                                        markup=False)

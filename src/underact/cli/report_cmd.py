@@ -22,9 +22,10 @@ EPILOG = (
 
 def report(
     run: Annotated[Path, typer.Argument(metavar="RUN_DIR",
-                                        help="Run folder of underact optimize or sweep.")],
-    out: Annotated[Path, typer.Option(help="Report folder (created; an earlier report there "
-                                      "is replaced, any other folder is refused).")] =
+                                        help="Run folder of underact optimize, sweep or search.")],
+    out: Annotated[Path, typer.Option(help="Report folder (created; an earlier report or an "
+                                      "empty folder there is replaced, any other folder is "
+                                      "refused).")] =
     Path("report"),
 ) -> None:
     """Write an HTML report (OUT/index.html) of a run folder, viewable offline."""
@@ -34,6 +35,8 @@ def report(
 
         result = build_report(run, out)
         count = len(result.images)
+        for problem in result.problems:
+            typer.echo(f"warning: {problem}", err=True)
         console().print(f"wrote {result.index} ({result.kind} run, {count} "
                         f"image{'' if count == 1 else 's'})", highlight=False, markup=False)
         return 0

@@ -90,6 +90,8 @@ def view(
                                  f"design space; leave out {', '.join(given)}")
             viewer = _sweep_viewer(target, sweep_design, sweep_object, host=host, port=port)
         else:
+            if not target.exists():
+                raise InputError(f"{target}: no such hand file or run folder")
             if grasps_file is None:
                 raise InputError(f"{target}: give the GRASPS.json to view with this hand (or "
                                  "the folder of a sweep run instead of a hand)")

@@ -69,7 +69,7 @@ def plot_search_history(values: Sequence[float] | np.ndarray, path: Path, *,
     if objective.ndim != 1 or not objective.size:
         raise InputError("a search history needs at least one objective value")
     best = np.fmax.accumulate(np.where(np.isfinite(objective), objective, -np.inf))
-    evaluation = np.arange(1, objective.size + 1)
+    evaluation = np.arange(objective.size)  # numbered from 0, as in the store and search.json
     figure, axes = plt.subplots(figsize=(SEARCH_HISTORY_SIZE[0] / 120,
                                          SEARCH_HISTORY_SIZE[1] / 120), dpi=120)
     axes.plot(evaluation, objective, "o", markersize=4, alpha=0.6, label="evaluated design")

@@ -110,6 +110,9 @@ class ReportResult:
         Image files of the report, relative to ``out``.
     sections
         Section headings, in page order.
+    problems
+        What the report could not show and why (e.g. the grasp pictures, when the run's hand
+        file is no longer found); the page says so too.
     """
 
     kind: RunKind
@@ -118,6 +121,7 @@ class ReportResult:
     index: Path
     images: tuple[str, ...]
     sections: tuple[str, ...]
+    problems: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form."""
@@ -205,12 +209,13 @@ def build_report(run: Path, out: Path) -> ReportResult:
               "run": str(run.resolve()), "underact_version": _version(),
               "generated_utc": _now()}
     with tempfile.TemporaryDirectory(prefix="underact-report-") as scratch:
-        sections = _with_pictures(run, sections, Path(scratch))
+        sections, problem = _with_pictures(run, sections, Path(scratch))
         images = tuple(item for section in sections for item in section.images)
         _write_folder(out.resolve(), _render_page(run, kind, sections), images, marker)
     return ReportResult(kind=kind, run=run, out=out, index=out / "index.html",
                         images=tuple(name for name, _ in images),
-                        sections=tuple(s.heading for s in sections))
+                        sections=tuple(s.heading for s in sections),
+                        problems=(f"pictures not drawn: {problem}",) if problem else ())
 
 
 def _build_sections(run: Path, kind: RunKind) -> list[_Section]:
@@ -228,14 +233,19 @@ def _picture_slot(index: int) -> _Markup:
     return _Markup(f"<!--grasp picture {index}-->")
 
 
-def _with_pictures(run: Path, sections: Sequence[_Section], scratch: Path) -> list[_Section]:
-    """Fill the gallery's picture slots from :func:`grasp_image_paths` (or with "—")."""
-    note = ""
+def _with_pictures(run: Path, sections: Sequence[_Section], scratch: Path,
+                   ) -> tuple[list[_Section], str | None]:
+    """Fill the gallery's picture slots from :func:`grasp_image_paths` (or with "—").
+
+    Returns the sections and, where no picture could be drawn, why.
+    """
+    note, problem = "", None
     try:
         pictures = grasp_image_paths(run, [g for s in sections for g in s.grasps],
                                      scratch=scratch)
     except InputError as err:
-        pictures, note = {}, _para(f"Pictures not drawn: {err}")
+        pictures, problem = {}, str(err)
+        note = _para(f"Pictures not drawn: {err}")
     done, count = [], 0
     for section in sections:
         body, images = section.body, list(section.images)
@@ -254,7 +264,7 @@ def _with_pictures(run: Path, sections: Sequence[_Section], scratch: Path) -> li
                 cell = f'<img src="{escape(target)}" alt="{escape(grasp.key)}">'
             body = body.replace(_picture_slot(index).text, cell)
         done.append(_Section(section.heading, body, tuple(images), section.grasps))
-    return done
+    return done, problem
 
 
 def _check_out(run: Path, out: Path) -> None:
@@ -265,7 +275,7 @@ def _check_out(run: Path, out: Path) -> None:
         return
     if not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder; choose another --out")
-    if not _is_report(out):
+    if not _is_report(out) and any(out.iterdir()):
         raise InputError(f"{out}: exists and is not an underact report (no {MARKER}); refusing "
                          "to overwrite it: remove it or choose another --out")
 
@@ -495,7 +505,7 @@ def _search_sections(run: Path) -> list[_Section]:
     best_at = max(range(len(values)), key=lambda i: values[i]) if values else -1
     history = (_para("Every evaluated design in order (search.json); the best is highlighted.")
                + _table(("evaluation", *names, "objective"),
-                        [[i + 1, *design, value] for i, (design, value) in enumerate(
+                        [[i, *design, value] for i, (design, value) in enumerate(
                             zip(result["history_designs"], values, strict=True))],
                         table_id="history", marked=[best_at]))
     inputs = _sweep_inputs({"inputs": document["inputs"], "run": {}})
