@@ -260,6 +260,12 @@ def hand_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
         f'[[parameter]]\nname = "stiffness_ratio"\nkind = "stiffness"\njoints = [{joints}]\n'
         f"min = {stiffness.low!r}\nmax = {stiffness.high!r}\n"
         f"scale = {PROXIMAL_STIFFNESS!r}\n", encoding="utf-8")
+    text = design.read_text(encoding="utf-8")
+    design.with_name("design-equality.toml").write_text(
+        text + "\n[[equality]]\nterms = { torque_ratio = 1.0, stiffness_ratio = -1.0 }\n"
+        "rhs = 0.0\n", encoding="utf-8")
+    design.with_name("design-typo.toml").write_text(
+        text.replace('"f1_flexor"', '"f1_flexr"', 1), encoding="utf-8")
     return hand, design
 
 
@@ -297,6 +303,26 @@ BAD_INPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "unknown-grid-parameter": (
         ("sdm", "--approaches", "4", "--objects", "glass,mug", "--grid", "finger_length=0.1"),
         ("'finger_length'", "stiffness_ratio", "torque_ratio")),
+    "resume-grid-in-another-order": (
+        ("sdm", "--resume", "--approaches", "4", "--objects", "glass,mug",
+         "--grid", "stiffness_ratio=0.3;1.0,torque_ratio=0.2;0.6"),
+        ("another order", "torque_ratio, stiffness_ratio")),
+    "negative-force": (("sdm", *SMALL, "--force", "-1"), ("force", "> 0 N", "-1.0")),
+    "nan-force": (("sdm", *SMALL, "--force", "nan"), ("force", "finite", "nan")),
+    "negative-approaches": (
+        ("sdm", "--approaches", "-3", "--objects", "glass", "--grid", SMALL_GRID),
+        ("--approaches", "whole number", "'-3'")),
+    "fractional-approaches": (
+        ("sdm", "--approaches", "1.5", "--objects", "glass", "--grid", SMALL_GRID),
+        ("--approaches", "whole number", "'1.5'")),
+    "equality-in-the-design-file": (
+        ("HAND", "--design", "DESIGN_EQUALITY", "--objects", "glass", "--grid",
+         "torque_ratio=0.2"), ("[[equality]]", "not supported", "design-equality.toml")),
+    "design-file-names-a-missing-tendon": (
+        ("HAND", "--design", "DESIGN_TYPO", "--objects", "glass", "--grid", "torque_ratio=0.2"),
+        ("design-typo.toml", "'torque_ratio'", "f1_flexr")),
+    "unit-with-an-approaches-file": (
+        ("sdm", "--approaches", "APPROACHES", "--unit", "mm"), ("--unit", "approaches file")),
 }
 
 
@@ -315,7 +341,10 @@ def test_bad_input_is_one_error_line_and_loses_nothing_in_out(
     before = _snapshot(out)
     args, words = BAD_INPUT[case]
     hand, design = hand_files
-    argv = [{"HAND": str(hand), "DESIGN": str(design)}.get(a, a) for a in args]
+    files = {"HAND": hand, "DESIGN": design, "DESIGN_EQUALITY": design.with_name(
+        "design-equality.toml"), "DESIGN_TYPO": design.with_name("design-typo.toml"),
+        "APPROACHES": small_reference / "approaches.json"}
+    argv = [str(files[a]) if a in files else a for a in args]
     result = _invoke("sweep", *argv, "--out", out)
     assert result.exit_code == 1, (result.stdout, result.stderr, result.exception)
     assert isinstance(result.exception, SystemExit), result.exception

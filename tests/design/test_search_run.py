@@ -124,10 +124,27 @@ def test_a_store_of_other_designs_is_refused_not_reused(spec: SweepSpec, tmp_pat
     _edited_search(spec, path, "UPDATE results SET torque_ratio = 0.25 WHERE design = 1")
     with pytest.raises(InputError, match=r"evaluation 1 is stored for design .*0\.25"):
         _search(spec, path, resume=True)
-    for changed in ({"seed": 1}, {"max_evaluations": BUDGET + 1}, {"method": "gradient"}):
+    for changed in ({"max_evaluations": BUDGET + 1}, {"method": "gradient"}):
         settings = {"method": METHOD, "seed": SEED, "max_evaluations": BUDGET, **changed}
         with pytest.raises(InputError, match=f"search.{next(iter(changed))}"):
             open_search_store(spec, path, resume=True, **settings)  # type: ignore[arg-type]
+
+
+def test_the_seed_is_part_of_an_annealing_run_only(spec: SweepSpec, tmp_path: Path) -> None:
+    """Nelder–Mead draws no random numbers: another seed resumes the same run; anneal's not."""
+    for method, budget in (("nelder-mead", BUDGET), ("anneal", 3)):
+        path = tmp_path / f"{method}.sqlite"
+        with open_search_store(spec, path, method=method, seed=SEED, max_evaluations=budget,
+                               resume=False):
+            pass
+        if method == "anneal":
+            with pytest.raises(InputError, match="search.seed"):
+                open_search_store(spec, path, method=method, seed=SEED + 1,
+                                  max_evaluations=budget, resume=True)
+        else:
+            with open_search_store(spec, path, method=method, seed=SEED + 1,
+                                   max_evaluations=budget, resume=True) as store:
+                assert store.inputs["search"]["seed"] is None
 
 
 def test_errors_are_counted_and_not_stable(spec: SweepSpec, reference: Any,

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TextIO
 
 import typer
 from rich.console import Console
@@ -18,6 +19,7 @@ from rich.progress import (
 )
 
 from underact.exceptions import InputError, UnderactError
+from underact.warnings import UnderactWarning
 
 EXIT_ERROR, EXIT_NOT_STABLE = 1, 3
 HandArgument = Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")]
@@ -25,9 +27,15 @@ STATE: dict[str, bool] = {"debug": False}
 
 
 def guard(run: Any) -> None:
-    """Run a command body; an UnderactError becomes exit code 1 with a one-line message."""
+    """Run a command body; an UnderactError becomes exit code 1 with a one-line message.
+
+    Meanwhile underact's warnings print as one ``warning: Type: message`` line on stderr, like
+    its errors (Python's default adds the file, line and source line that raised them).
+    """
     try:
-        code = run()
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            code = run()
     except UnderactError as err:
         if STATE["debug"]:
             raise
@@ -35,6 +43,17 @@ def guard(run: Any) -> None:
         raise typer.Exit(EXIT_ERROR) from None
     if code:
         raise typer.Exit(code)
+
+
+_PYTHON_SHOW_WARNING = warnings.showwarning
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: TextIO | None = None, line: str | None = None) -> None:
+    if not issubclass(category, UnderactWarning) or STATE["debug"]:
+        _PYTHON_SHOW_WARNING(message, category, filename, lineno, file, line)
+        return
+    (file or sys.stderr).write(f"warning: {category.__name__}: {message}\n")
 
 
 def make_folder(folder: Path) -> None:

@@ -19,10 +19,11 @@ SWEEP_EPILOG = (
     "links keep flexing) and analyses equilibrium at every new contact and at full force; a "
     "grasp counts when it is stable throughout. Rows go to OUT/results.sqlite as they finish: "
     "after a crash or Ctrl-C, --resume continues and recomputes nothing that is stored. "
-    "Writes summary.json, scores.csv, results.csv (and results.parquet with --parquet) and "
-    "fig3.png (stable-grasp maps per object, normalised by each object's best design, and their "
-    "average). Examples: underact sweep sdm --out runs/sdm --workers 2;  underact sweep hand.xml "
-    "--design design.toml --objects glass,mug --grid 'torque_ratio=0.2:1.0:0.2' --out runs/x;  "
+    "Writes summary.json, scores.csv, results.csv (and results.parquet with --parquet) and, for "
+    "a grid of two parameters, fig3.png (stable-grasp maps per object, normalised by each "
+    "object's best design, and their average). Examples: underact sweep sdm --out runs/sdm "
+    "--workers 2;  underact sweep hand.xml --design design.toml --objects glass,mug "
+    "--grid 'torque_ratio=0.2:1.0:0.2' --out runs/x;  "
     "underact sweep sdm --scheduler tcp://HOST:8786 (a running 'dask scheduler' with "
     "'dask worker tcp://HOST:8786' processes; see docs/sweep.md)"
 )
@@ -60,16 +61,26 @@ SchedulerOption = Annotated[str | None, typer.Option(
     help="Address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786.")]
 LocalClusterOption = Annotated[bool, typer.Option(
     "--local-cluster", help="Run on an in-process Dask LocalCluster of --workers workers.")]
+UnitOption = Annotated[str, typer.Option(
+    help="Length unit of the mesh files in --objects: m or mm (built-ins are in metres; an "
+         "approaches.json gives each object's own).")]
+MuOption = Annotated[float | None, typer.Option(
+    help="Friction coefficient of the --objects (default: each built-in's own, 0.5 for a mesh "
+         "file).")]
 
 
 def sweep(
     target: TargetArgument,
-    out: Annotated[Path, typer.Option(help="Run folder (created).")] = Path("runs/sdm"),
+    out: Annotated[Path | None, typer.Option(
+        help="Run folder: new, empty, or a sweep's to --resume (default: runs/sdm for 'sdm', "
+             "runs/HAND for HAND.xml).")] = None,
     design: DesignOption = None,
     grid: Annotated[str | None, typer.Option(
         help="Grid: NAME=START:STOP:STEP (inclusive) or NAME=V1;V2, comma-separated "
              "(default for 'sdm': the paper's).")] = None,
     objects: ObjectsOption = None,
+    unit: UnitOption = "m",
+    mu: MuOption = None,
     approaches: ApproachesOption = "400",
     force: ForceOption = None,
     workers: WorkersOption = 1,
@@ -90,23 +101,32 @@ def sweep(
         from underact.cli.sweep_run import SweepOptions, build_spec, run_sweep_command
 
         spec = build_spec(target, design=design, grid=grid, objects=objects,
-                          approaches=approaches, force=force)
+                          approaches=approaches, force=force, unit=unit, mu=mu)
         return run_sweep_command(spec, SweepOptions(
-            out=out, workers=workers, scheduler=scheduler, local_cluster=local_cluster,
-            resume=resume, parquet=parquet, designs_per_task=designs_per_task))
+            out=out or _default_out(target), workers=workers, scheduler=scheduler,
+            local_cluster=local_cluster, resume=resume, parquet=parquet,
+            designs_per_task=designs_per_task))
 
     guard(run)
 
 
 def search(
     target: TargetArgument,
-    out: Annotated[Path, typer.Option(help="Run folder (created).")] = Path("runs/search"),
+    out: Annotated[Path | None, typer.Option(
+        help="Run folder: new, empty, or a search's to --resume (default: runs/search for "
+             "'sdm', runs/HAND-search for HAND.xml).")] = None,
     method: Annotated[str, typer.Option(help="anneal | nelder-mead | gradient.")] =
     "nelder-mead",
-    evaluations: Annotated[int, typer.Option(min=1, help="Designs to evaluate at most.")] = 40,
-    seed: Annotated[int, typer.Option(help="Seed (annealing proposals).")] = 0,
+    evaluations: Annotated[int, typer.Option(
+        min=1, help="Designs to evaluate at most (the budget; at least d + 1 for nelder-mead "
+                    "and 2d + 1 for gradient, d = the number of design parameters).")] = 40,
+    seed: Annotated[int, typer.Option(
+        min=0, help="Seed of annealing's proposals (nelder-mead and gradient draw no random "
+                    "numbers and ignore it).")] = 0,
     design: DesignOption = None,
     objects: ObjectsOption = None,
+    unit: UnitOption = "m",
+    mu: MuOption = None,
     approaches: ApproachesOption = "400",
     force: ForceOption = None,
     workers: WorkersOption = 1,
@@ -124,10 +144,19 @@ def search(
         from underact.cli.sweep_run import SweepOptions, build_spec, run_search_command
 
         spec = build_spec(target, design=design, grid=None, objects=objects,
-                          approaches=approaches, force=force, whole_space=True)
+                          approaches=approaches, force=force, whole_space=True, unit=unit,
+                          mu=mu)
         return run_search_command(spec, SweepOptions(
-            out=out, workers=workers, scheduler=scheduler, local_cluster=local_cluster,
-            resume=resume, parquet=False), method=method, evaluations=evaluations, seed=seed,
+            out=out or _default_out(target, search=True), workers=workers,
+            scheduler=scheduler, local_cluster=local_cluster, resume=resume, parquet=False),
+            method=method, evaluations=evaluations, seed=seed,
             batch_size=batch_size)
 
     guard(run)
+
+
+def _default_out(target: str, *, search: bool = False) -> Path:
+    """runs/sdm (runs/search) for the built-in study, runs/HAND (runs/HAND-search) for a file."""
+    if target == "sdm":
+        return Path("runs") / ("search" if search else "sdm")
+    return Path("runs") / (Path(target).stem + ("-search" if search else ""))

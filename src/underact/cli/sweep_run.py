@@ -28,7 +28,7 @@ from underact.design.sweep import (
 )
 from underact.design.sweep_run import SweepScores
 from underact.exceptions import InputError
-from underact.model.objects import get_object
+from underact.model.objects import Unit, get_object
 
 __all__ = ["SweepOptions", "build_spec", "run_search_command", "run_sweep_command"]
 
@@ -51,10 +51,18 @@ def _approaches(value: str, objects: str | None) -> tuple[tuple[ObjectSpec, ...]
     from underact.design.approach_file import load_approach_file
 
     text = value.strip()
-    if text.isdigit():
-        if int(text) < 1:
-            raise InputError(f"--approaches must be ≥ 1, got {text}")
-        return None, int(text), 2
+    try:
+        number = float(text)
+    except ValueError:
+        number = None
+    if number is not None:
+        if not (number.is_integer() and number >= 1):
+            raise InputError(f"--approaches: give a whole number ≥ 1 of approaches per object, "
+                             f"or an approaches.json; got {value!r}")
+        return None, int(number), 2
+    if not text:
+        raise InputError("--approaches: give a number of approaches per object or an "
+                         "approaches.json; got an empty value")
     if objects:
         raise InputError("--objects and an --approaches file both name objects; give one")
     loaded = load_approach_file(text)
@@ -62,8 +70,12 @@ def _approaches(value: str, objects: str | None) -> tuple[tuple[ObjectSpec, ...]
 
 
 def build_spec(target: str, *, design: Path | None, grid: str | None, objects: str | None,
-               approaches: str, force: float | None, whole_space: bool = False) -> SweepSpec:
-    """The sweep spec of a command line (``sdm`` or HAND.xml with --design)."""
+               approaches: str, force: float | None, whole_space: bool = False,
+               unit: str = "m", mu: float | None = None) -> SweepSpec:
+    """The sweep spec of a command line (``sdm`` or HAND.xml with --design).
+
+    ``unit`` and ``mu`` apply to the mesh files of ``--objects`` (``mu`` also to its built-ins).
+    """
     from underact.design.design_file import load_design
     from underact.design.sweep_builtin import SDM_GRID, builtin_sweep, sdm_design_space
     from underact.model.hand import Hand
@@ -71,6 +83,10 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
 
     names = tuple(n.strip() for n in objects.split(",") if n.strip()) if objects else None
     listed, per_object, rolls = _approaches(approaches, objects)
+    if listed is not None and (unit != "m" or mu is not None):
+        raise InputError("--unit and --mu apply to --objects; an --approaches file gives each "
+                         "object's 'unit' and 'mu' itself")
+    given = _given_objects(names, unit, mu) if names else None
     if target == "sdm":
         if design is not None:
             raise InputError("--design is for HAND.xml targets; 'sdm' has its own design space")
@@ -78,8 +94,8 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
         if whole_space:
             text = _whole_space_grid(sdm_design_space())
         spec = builtin_sweep("sdm", grid=text, approaches_per_object=per_object,
-                             objects=names or PAPER_OBJECTS, force=force)
-        return replace(spec, objects=listed or spec.objects, rolls=rolls)
+                             objects=PAPER_OBJECTS, force=force)
+        return replace(spec, objects=listed or given or spec.objects, rolls=rolls)
     if design is None:
         raise InputError(f"{target}: a HAND.xml sweep needs --design DESIGN.toml")
     if not names and listed is None:
@@ -91,9 +107,23 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
                          f"'{space.parameters[0].name}=START:STOP:STEP'")
     axes: tuple[GridAxis, ...] = parse_grid(
         _whole_space_grid(space) if whole_space else str(grid), space)
-    specs = listed or tuple(ObjectSpec.of(get_object(n), n) for n in names or ())
+    specs = listed or given or ()
     return SweepSpec(hand=Hand.from_file(target), space=space, grid=axes, objects=specs,
                      approaches_per_object=per_object, rolls=rolls, force=force)
+
+
+def _given_objects(names: tuple[str, ...], unit: str, mu: float | None,
+                   ) -> tuple[ObjectSpec, ...]:
+    """The objects of ``--objects`` (``--unit`` for its mesh files, ``--mu`` for all)."""
+    from underact.model.household import builtin_names
+
+    if unit not in ("m", "mm"):
+        raise InputError(f"--unit must be 'm' or 'mm', got {unit!r}")
+    if mu is not None and not (np.isfinite(mu) and mu >= 0):
+        raise InputError(f"--mu must be a finite number ≥ 0, got {mu!r}")
+    mesh_unit: Unit = "mm" if unit == "mm" else "m"
+    return tuple(ObjectSpec.of(get_object(name, unit="m" if name in builtin_names() else mesh_unit,
+                                          mu=mu), name) for name in names)
 
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
@@ -126,6 +156,24 @@ def _whole_space_grid(space: Any) -> str:
     return ",".join(f"{p.name}={p.low!r};{p.high!r}" for p in space.parameters)
 
 
+def _run_folder(out: Path, kind: str) -> None:
+    """Create OUT, refusing a file or a folder of other files (they would be overwritten)."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: --out must be a folder for the {kind}'s outputs; this is a file")
+    if out.is_dir() and not (out / "results.sqlite").exists() and any(out.iterdir()):
+        raise InputError(f"{out}: this folder holds other files and no results.sqlite, so it is "
+                         f"not a {kind} run: the {kind}'s outputs would overwrite them; choose "
+                         "a new or empty --out")
+    make_folder(out)
+
+
+def _wrote(out: Path, names: list[str]) -> None:
+    """The closing line: the files the command wrote, as they are on disk now."""
+    written = [n for n in names if (out / n).is_file()]
+    Console(stderr=True).print(f"wrote {out}/{', '.join(written)}", highlight=False,
+                               markup=False, soft_wrap=True)
+
+
 def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     """Run (or resume) the sweep into OUT and write its summary, tables and figure."""
     with _note_on_interrupt(options.out / "results.sqlite"):
@@ -134,12 +182,14 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
 
 def _sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     from underact.design.executors import describe_executor, executor_slots, open_executor
+    from underact.design.sweep import check_designs
     from underact.design.sweep_run import open_sweep_store, run_sweep, score_sweep, spec_pool
 
     out = options.out
-    make_folder(out)
-    err = Console(stderr=True)
     pool = spec_pool(spec)
+    check_designs(spec)
+    _run_folder(out, "sweep")
+    err = Console(stderr=True)
     store_path = out / "results.sqlite"
     with open_executor(workers=options.workers, scheduler=options.scheduler,
                        local_cluster=options.local_cluster) as executor, \
@@ -162,11 +212,18 @@ def _sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     from underact.design.approach_file import approach_file_document
 
     write_json_atomic(out / "approaches.json", approach_file_document(
-        spec.objects, spec.approaches_per_object, spec.rolls))
+        spec.objects, spec.approaches_per_object, spec.rolls, folder=out))
     _print_scores(scores, run)
-    err.print(f"wrote {out}/results.sqlite, results.csv, scores.csv, summary.json, fig3.png, "
-              "approaches.json", highlight=False, markup=False, soft_wrap=True)
+    _wrote(out, ["results.sqlite", "results.csv", *(["results.parquet"] if options.parquet
+                                                    else []),
+                 "scores.csv", "summary.json", *(["fig3.png"] if _has_figure(spec) else []),
+                 "approaches.json"])
     return 0
+
+
+def _has_figure(spec: SweepSpec) -> bool:
+    """fig3.png is drawn for a grid of two parameters with more than one value each."""
+    return len(spec.grid) == 2 and all(len(a.values) > 1 for a in spec.grid)
 
 
 def _write_summary(out: Path, spec: SweepSpec, scores: SweepScores, run: Any, where: str,
@@ -186,7 +243,8 @@ def _write_summary(out: Path, spec: SweepSpec, scores: SweepScores, run: Any, wh
         writer.writerow([*point.tolist(), *scores.stable[i].tolist(),
                          f"{scores.average[i]:.6g}"])
     write_text_atomic(out / "scores.csv", buffer.getvalue())
-    if len(scores.names) == 2 and all(len(a.values) > 1 for a in spec.grid):
+    (out / "fig3.png").unlink(missing_ok=True)  # a resumed run's old figure, if any
+    if _has_figure(spec):
         x, y = spec.grid
         shape = (len(x.values), len(y.values))
         maps = {name: scores.normalised[:, k].reshape(shape).T
@@ -234,7 +292,7 @@ def _write_history(out: Path, names: tuple[str, ...], designs: np.ndarray,
 
     best = np.fmax.accumulate(np.where(np.isfinite(values), values, -np.inf))
     lines = [",".join(("evaluation", *names, "objective", "best_so_far"))]
-    lines += [",".join((str(i + 1), *(repr(float(v)) for v in design), repr(float(value)),
+    lines += [",".join((str(i), *(repr(float(v)) for v in design), repr(float(value)),
                         repr(float(top))))
               for i, (design, value, top) in enumerate(zip(designs, values, best, strict=True))]
     write_text_atomic(out / "history.csv", "\n".join(lines) + "\n")
@@ -252,16 +310,21 @@ def run_search_command(spec: SweepSpec, options: SweepOptions, *, method: str,
 def _search_command(spec: SweepSpec, options: SweepOptions, *, method: str, evaluations: int,
                     seed: int, batch_size: int | None) -> int:
     from underact.design.executors import describe_executor, open_executor
+    from underact.design.search import check_search
     from underact.design.search_run import open_search_store, run_search
+    from underact.design.sweep import check_designs
     from underact.design.sweep_run import spec_pool
 
     settings = {} if batch_size is None else {"batch_size": batch_size}
     if settings and method != "anneal":
         raise InputError(f"--batch-size is an option of --method anneal, not {method!r}")
+    check_search(method, len(spec.grid), max_evaluations=evaluations, seed=seed,
+                 options=settings)
     out = options.out
-    make_folder(out)
-    err = Console(stderr=True)
     pool = spec_pool(spec)
+    check_designs(spec)
+    _run_folder(out, "search")
+    err = Console(stderr=True)
     with open_executor(workers=options.workers, scheduler=options.scheduler,
                        local_cluster=options.local_cluster) as executor, \
             open_search_store(spec, out / "results.sqlite", method=method, seed=seed,
@@ -287,7 +350,7 @@ def _search_command(spec: SweepSpec, options: SweepOptions, *, method: str, eval
     from underact.design.approach_file import approach_file_document
 
     write_json_atomic(out / "approaches.json", approach_file_document(
-        spec.objects, spec.approaches_per_object, spec.rolls))
+        spec.objects, spec.approaches_per_object, spec.rolls, folder=out))
     _print_best_designs(run, result.space.names)
     console().print(result.summary(), highlight=False, markup=False)
     stored = result.evaluations * pool.size - run.computed
@@ -298,6 +361,6 @@ def _search_command(spec: SweepSpec, options: SweepOptions, *, method: str, eval
     if run.errors:
         err.print(f"[yellow]{run.errors} evaluations could not be analysed (verdict 'error' in "
                   "results.csv; counted as not stable)[/yellow]")
-    err.print(f"wrote {out}/search.json, results.sqlite, results.csv, history.csv, history.png, "
-              "approaches.json", highlight=False, markup=False, soft_wrap=True)
+    _wrote(out, ["search.json", "results.sqlite", "results.csv", "history.csv", "history.png",
+                 "approaches.json"])
     return 0

@@ -22,6 +22,7 @@ it used into its run folder. Errors name the file and the field.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -92,7 +93,8 @@ def _object(item: Any, where: Where, folder: Path) -> ObjectSpec:
     if mu is not None and not mu >= 0:
         raise where.at("mu").error(f"must be ≥ 0, got {mu}")
     candidate = folder / source
-    resolved = str(candidate) if not Path(source).is_absolute() and candidate.exists() else source
+    resolved = (str(candidate.resolve()) if not Path(source).is_absolute() and candidate.exists()
+                else source)
     try:
         obj = get_object(resolved, unit=unit, mu=None if mu is None else float(mu))
     except InputError as err:
@@ -101,9 +103,23 @@ def _object(item: Any, where: Where, folder: Path) -> ObjectSpec:
 
 
 def approach_file_document(objects: tuple[ObjectSpec, ...], per_object: int,
-                           rolls: int) -> dict[str, Any]:
-    """The approach file of a sweep (what ``OUT/approaches.json`` holds)."""
+                           rolls: int, *, folder: Path | None = None) -> dict[str, Any]:
+    """The approach file of a sweep (what ``OUT/approaches.json`` holds).
+
+    ``folder``: where the file will be written; mesh paths are written relative to it (as the
+    format reads them), so that the run folder and its meshes can move together.
+    """
     return {"version": VERSION,
-            "objects": [{"source": o.source, "unit": o.unit, **({"mu": o.mu} if o.mu is not None
-                                                               else {})} for o in objects],
+            "objects": [{"source": _relative(o.source, folder), "unit": o.unit,
+                         **({"mu": o.mu} if o.mu is not None else {})} for o in objects],
             "per_object": per_object, "rolls": rolls}
+
+
+def _relative(source: str, folder: Path | None) -> str:
+    path = Path(source)
+    if folder is None or not path.is_file():
+        return source
+    try:
+        return os.path.relpath(path.resolve(), folder.resolve())
+    except ValueError:  # another drive (Windows): only the absolute path reaches it
+        return str(path.resolve())

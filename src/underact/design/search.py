@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, Literal
@@ -66,6 +66,7 @@ __all__ = [
     "SearchResult",
     "SearchSpace",
     "StopReason",
+    "check_search",
     "search",
 ]
 
@@ -455,15 +456,8 @@ def search(objective: Objective, space: SearchSpace, *, method: SearchMethod, se
         ``start`` outside the box or of the wrong shape; the objective returned a wrong shape or
         a non-finite value.
     """
-    settings = _settings(method, options)
-    if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, int | np.integer):
-        raise InputError(f"max_evaluations must be an integer, got {max_evaluations!r}")
-    minimum = _minimum_evaluations(method, space.dimension)
-    if max_evaluations < minimum:
-        raise InputError(f"max_evaluations must be ≥ {minimum} for {method} in "
-                         f"{space.dimension} dimensions, got {max_evaluations}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise InputError(f"seed must be an integer, got {seed!r}")
+    settings = check_search(method, space.dimension, max_evaluations=max_evaluations,
+                            seed=seed, options=options)
     start_design = (space.lower + 0.5 * space.span if start is None
                     else space.check_design(start, "start"))
     evaluate = _Evaluator(objective, space, int(max_evaluations), start_design)
@@ -486,6 +480,29 @@ def search(objective: Objective, space: SearchSpace, *, method: SearchMethod, se
                         history_designs=history, history_values=values,
                         evaluations=len(evaluate.values), batches=evaluate.batches,
                         iterations=iterations, stop_reason=reason)
+
+
+def check_search(method: str, dimension: int, *, max_evaluations: int, seed: int,
+                 options: Mapping[str, float] | None = None) -> Any:
+    """Check what :func:`search` is asked for, before anything runs; returns the settings.
+
+    Raises
+    ------
+    InputError
+        Unknown method or option, bad option value, a seed < 0, a budget too small for the
+        method in ``dimension`` dimensions (the messages name ``max_evaluations``, which is
+        ``--evaluations`` on the command line).
+    """
+    settings = _settings(method, dict(options or {}))
+    if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, int | np.integer):
+        raise InputError(f"max_evaluations must be an integer, got {max_evaluations!r}")
+    minimum = _minimum_evaluations(method, dimension)
+    if max_evaluations < minimum:
+        raise InputError(f"max_evaluations (--evaluations) must be ≥ {minimum} for {method} in "
+                         f"{dimension} dimensions, got {max_evaluations}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise InputError(f"seed must be an integer ≥ 0, got {seed!r}")
+    return settings
 
 
 def _settings(method: str, options: dict[str, float]) -> Any:

@@ -33,7 +33,13 @@ from typing import Any
 import numpy as np
 
 from underact.design.executors import executor_slots, stream_results
-from underact.design.search import SearchMethod, SearchResult, SearchSpace, search
+from underact.design.search import (
+    SearchMethod,
+    SearchResult,
+    SearchSpace,
+    check_search,
+    search,
+)
 from underact.design.store import Column, SweepStore, inputs_hash
 from underact.design.sweep import (
     ApproachPool,
@@ -41,6 +47,7 @@ from underact.design.sweep import (
     SweepTask,
     TouchTask,
     block_touches,
+    check_designs,
     evaluate_task,
     result_columns,
 )
@@ -92,10 +99,16 @@ def open_search_store(spec: SweepSpec, path: Path, *, method: str, seed: int,
 
     ``options``: the method's settings, as given to :func:`run_search`. The budget is part of
     the run: annealing's schedule depends on it, so another budget would ask for other designs.
+    The seed is part of an annealing run only (the other methods draw no random numbers).
+    Method, budget, seed and every grid value are checked before the store is created.
     """
-    inputs = {**spec.inputs(), "search": {"method": method, "seed": int(seed),
-                                          "max_evaluations": int(max_evaluations),
-                                          "options": dict(sorted((options or {}).items()))}}
+    check_search(method, len(spec.grid), max_evaluations=max_evaluations, seed=seed,
+                 options=options)
+    check_designs(spec)
+    inputs = {**spec.inputs(), "search": {
+        "method": method, "seed": int(seed) if method == "anneal" else None,  # else unused
+        "max_evaluations": int(max_evaluations),
+        "options": dict(sorted((options or {}).items()))}}
     columns = [Column(name, kind) for name, kind in result_columns(spec)]  # type: ignore[arg-type]
     return SweepStore.open(path, run_hash=inputs_hash(inputs), inputs=inputs, columns=columns,
                            resume=resume)

@@ -32,6 +32,7 @@ import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -62,10 +63,10 @@ from underact.model.scene import Scene
 from underact.typed import FloatArray
 
 __all__ = ["DESIGNS_PER_TASK", "RESULT_FIELDS", "ApproachPool", "GridAxis", "ObjectSpec",
-           "SweepSpec", "SweepTask", "TouchTask", "approach_pool", "block_touches", "design_grid",
-           "evaluate_task", "grid_space", "missed_outcome", "parse_grid", "result_columns",
-           "row_grasp_id", "row_grasps", "row_is_stable", "row_outcome", "sweep_tasks",
-           "touch_tasks"]
+           "SweepSpec", "SweepTask", "TouchTask", "approach_pool", "block_touches", "check_designs",
+           "design_grid", "evaluate_task", "grid_space", "missed_outcome", "parse_grid",
+           "result_columns", "row_grasp_id", "row_grasps", "row_is_stable", "row_outcome",
+           "sweep_tasks", "touch_tasks"]
 
 _CLEARANCE = 0.01  # [m] approaches start this far beyond the hand's reach from the face
 _MAX_AXIS_VALUES = 10_000  # per grid axis: a mistyped step must not exhaust memory
@@ -155,7 +156,15 @@ class ObjectSpec:
 
     @classmethod
     def of(cls, obj: MeshObject, source: str) -> ObjectSpec:
-        """The spec of a loaded object (``source``: the name or path it was loaded from)."""
+        """The spec of a loaded object (``source``: the name or path it was loaded from).
+
+        A mesh file's path is made absolute, so that a worker in another folder, a resume from
+        another folder and the run's replays find the same file.
+        """
+        from underact.model.household import builtin_names
+
+        if source not in builtin_names() and Path(source).is_file():
+            source = str(Path(source).resolve())
         return cls(source=source, sha256=obj.sha256, unit=obj.unit, mu=obj.mu)
 
     def load(self) -> MeshObject:
@@ -218,6 +227,15 @@ class SweepSpec:
         names = [o.source for o in self.objects]
         if not names or len(set(names)) != len(names):
             raise InputError(f"sweep objects must be unique and at least one, got {names}")
+        if self.space.equalities:
+            raise InputError(
+                f"{self.space.source}: [[equality]] constraints are not supported by a sweep or "
+                "a search (only by 'underact optimize'); remove them, or tie parameters by "
+                "listing their entries under one [[parameter]]")
+        if self.force is not None and not (isinstance(self.force, int | float)
+                                           and math.isfinite(self.force) and self.force > 0):
+            raise InputError(f"force: the closing force must be a finite number > 0 N, got "
+                             f"{self.force!r}")
         if self.force is None:  # resolved once: every task and the inputs hash read it
             object.__setattr__(self, "force", closing_force(TendonMechanism(self.hand)))
 
@@ -238,8 +256,9 @@ class SweepSpec:
     def pool_inputs(self) -> dict[str, Any]:
         """The inputs that fix hand, approaches and closing, not the designs (worker caches)."""
         return {
-            "hand": {"source": self.hand.source, "fingerprint": self.hand.fingerprint},
-            "design_space": {"source": self.space.source,
+            "hand": {"source": _absolute(self.hand.source),
+                     "fingerprint": self.hand.fingerprint},
+            "design_space": {"source": _absolute(self.space.source),
                              "parameters": [{"name": p.name, "kind": p.kind,
                                              "entries": [list(e) for e in p.entries],
                                              "min": p.low, "max": p.high, "scale": p.scale}
@@ -255,6 +274,11 @@ class SweepSpec:
             "scene_margin": _SCENE_MARGIN,
             "block": self.block,
         }
+
+
+def _absolute(source: str) -> str:
+    """A file's path made absolute (inputs do not depend on the folder a run started in)."""
+    return str(Path(source).resolve()) if Path(source).is_file() else source
 
 
 # ---------------------------------------------------------------------------- approaches
@@ -282,7 +306,18 @@ def approach_pool(hand: Hand, objects: Sequence[MeshObject], *, per_object: int,
 
     The face-grid spacing is the largest (to 0.1 mm) that gives at least ``per_object``
     approaches; from those, ``per_object`` are taken at evenly spaced indices.
+
+    Raises
+    ------
+    InputError
+        Two objects have the same name.
     """
+    names = [o.name for o in objects]
+    for name in names:
+        if names.count(name) > 1:
+            raise InputError(f"two objects of the sweep are both named {name!r} (a mesh file's "
+                             "name is its file name without the extension); results are keyed "
+                             "by object name, so rename one of the files")
     annotations = HandAnnotations.of(hand)
     chosen = []
     for obj in objects:
@@ -621,6 +656,29 @@ def _mechanism(cache: _WorkerCache, spec: SweepSpec,
         cache.designs[names, design] = TendonMechanism(
             _grid_variant(spec.hand, spec.space, values))
     return cache.designs[names, design]
+
+
+def check_designs(spec: SweepSpec) -> None:
+    """Build the hand of every value of every grid axis (the other axes at their first value).
+
+    Run before a sweep or search stores anything, so that a design the hand cannot take (a
+    tendon or joint the design file names but the MJCF lacks, a zero stiffness) is refused
+    up front rather than by the first worker.
+
+    Raises
+    ------
+    InputError
+        Naming the design file, the parameter and the value.
+    """
+    first = {a.name: a.values[0] for a in spec.grid}
+    for axis in spec.grid:
+        for value in axis.values:
+            try:
+                TendonMechanism(_grid_variant(spec.hand, spec.space,
+                                              {**first, axis.name: value}))
+            except UnderactError as err:
+                raise InputError(f"{spec.space.source}: parameter {axis.name!r} = {value:g}: "
+                                 f"{err}") from err
 
 
 def grid_space(spec: SweepSpec) -> DesignSpace:

@@ -307,29 +307,42 @@ def _find_hand(run: Path, recorded: dict[str, Any]) -> Hand:
         if hand.fingerprint == fingerprint:
             return hand
         raise InputError(f"built-in hand {source!r} changed since the sweep")
+    changed = []
     for path in _candidates(run, source):
         if path.is_file():
             hand = Hand.from_file(path)
             if hand.fingerprint == fingerprint:
                 return hand
-    raise InputError(f"hand {source!r} of the sweep not found (looked in the current folder, "
-                     f"{run} and {run.parent}), or changed since the sweep")
+            changed.append(str(path))
+    raise InputError(_not_found("hand", source, run, changed))
 
 
 def _find_object(run: Path, recorded: dict[str, Any]) -> ObjectSpec:
     source = str(recorded["source"])
     mu = None if recorded.get("mu") is None else float(recorded["mu"])
     tries = [source] + [str(p) for p in _candidates(run, source)[1:] if p.is_file()]
+    changed = []
     for where in tries:
         spec = ObjectSpec(source=where, sha256=str(recorded["sha256"]),
                           unit=recorded.get("unit", "m"), mu=mu)
         try:
             spec.load()
         except InputError:
+            if Path(where).is_file():
+                changed.append(where)
             continue
         return spec
-    raise InputError(f"object {source!r} of the sweep not found (looked in the current folder, "
-                     f"{run} and {run.parent}), or changed since the sweep")
+    raise InputError(_not_found("object", source, run, changed))
+
+
+def _not_found(what: str, source: str, run: Path, changed: list[str]) -> str:
+    """Why a run's hand or object file cannot be used: changed since the run, or not found."""
+    if changed:
+        return (f"{what} {source!r} of the run has changed since the run: "
+                f"{', '.join(changed)} has other contents than the run recorded")
+    where = (source if Path(source).is_absolute()
+             else f"{source} in the current folder, in {run} and in {run.parent}")
+    return f"{what} {source!r} of the run not found (looked for {where})"
 
 
 def _located(inputs: dict[str, Any]) -> str:

@@ -28,6 +28,7 @@ from underact.design.sweep import (
     TouchTask,
     approach_pool,
     block_touches,
+    check_designs,
     evaluate_task,
     result_columns,
     sweep_tasks,
@@ -118,7 +119,12 @@ class SweepScores:
 
 
 def open_sweep_store(spec: SweepSpec, path: Path, *, resume: bool) -> SweepStore:
-    """The store of ``spec`` at ``path`` (new, or resumed when the inputs match)."""
+    """The store of ``spec`` at ``path`` (new, or resumed when the inputs match).
+
+    Every grid value is tried on the hand first (:func:`~underact.design.sweep.check_designs`),
+    so a design the hand cannot take is refused before anything is written.
+    """
+    check_designs(spec)
     inputs = spec.inputs()
     columns = [Column(name, kind) for name, kind in result_columns(spec)]  # type: ignore[arg-type]
     return SweepStore.open(path, run_hash=inputs_hash(inputs), inputs=inputs, columns=columns,
