@@ -238,3 +238,14 @@ def test_report_and_closing_say_what_they_could_not_do(tmp_path: Path) -> None:
     result = _ok(_invoke("report", out, "--out", empty))
     assert "warning: pictures not drawn" in result.stderr and "not found" in result.stderr
     assert (empty / "index.html").is_file()
+
+
+def test_resuming_a_search_as_a_sweep_says_which_run_it_is(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    _ok(_invoke("search", "sdm", "--method", "nelder-mead", "--evaluations", "3",
+                "--objects", "glass", "--approaches", "1", "--out", out))
+    rows = _rows(out)
+    _refused(_invoke("sweep", "sdm", "--objects", "glass", "--approaches", "1", "--grid", GRID,
+                     "--out", out, "--resume"), "holds a search run, not a sweep",
+             "underact search ... --resume")
+    assert _rows(out) == rows

@@ -536,35 +536,33 @@ def _check_same_run(store: SweepStore, path: Path, *, columns: tuple[Column, ...
     if store.columns == columns and store.run_hash == run_hash:
         return
     inputs = json.loads(inputs_text)
+    stored_kind, kind = _run_kind(store.inputs), _run_kind(inputs)
+    if stored_kind != kind:
+        raise InputError(f"{path}: holds a {stored_kind} run, not a {kind}; resume it with "
+                         f"'underact {stored_kind} ... --resume', or choose another --out")
     differing = _differences(store.inputs, inputs)
-    if store.columns != columns:
-        raise InputError(f"{path}: {_other_columns(store, columns, inputs, differing)}")
-    what = (f"the inputs differ in: {', '.join(differing[:12])}"
-            + (f" and {len(differing) - 12} more" if len(differing) > 12 else "")
-            if differing else "the recorded inputs are equal but the run hash differs "
-            f"(stored {store.run_hash[:12]}…, now {run_hash[:12]}…)")
+    stored_names, names = [c.name for c in store.columns], [c.name for c in columns]
+    if store.columns != columns and sorted(stored_names) == sorted(names):
+        grid = [n for n in stored_names if n in store.inputs.get("grid", {})] or stored_names
+        raise InputError(f"{path}: the stored run has its design parameters in another order "
+                         f"({', '.join(grid)}); give them in that order to resume it, or "
+                         "choose another --out")
+    if differing:
+        what = (f"the inputs differ in: {', '.join(differing[:12])}"
+                + (f" and {len(differing) - 12} more" if len(differing) > 12 else ""))
+    elif store.columns != columns:
+        what = (f"the recorded inputs are equal but the value columns differ (stored: "
+                f"{', '.join(stored_names)}; now: {', '.join(names)})")
+    else:
+        what = ("the recorded inputs are equal but the run hash differs (stored "
+                f"{store.run_hash[:12]}…, now {run_hash[:12]}…)")
     raise InputError(f"{path}: holds results of another run, so it cannot be resumed: {what}; "
                      "choose another --out for the new run")
 
 
-def _other_columns(store: SweepStore, columns: tuple[Column, ...], inputs: Mapping[str, Any],
-                   differing: list[str]) -> str:
-    """Why a store with other columns cannot take this run's rows, in the user's terms."""
-    def kind(document: Mapping[str, Any]) -> str:
-        return "search" if "search" in document else "sweep"
-
-    stored_names = [c.name for c in store.columns]
-    names = [c.name for c in columns]
-    if kind(store.inputs) != kind(inputs):
-        return (f"holds a {kind(store.inputs)} run, not a {kind(inputs)}; resume it with "
-                f"'underact {kind(store.inputs)} ... --resume', or choose another --out")
-    if sorted(stored_names) == sorted(names):
-        grid = [n for n in stored_names if n in store.inputs.get("grid", {})] or stored_names
-        return (f"the stored run has its design parameters in another order ({', '.join(grid)}"
-                "); give them in that order to resume it, or choose another --out")
-    listed = ", ".join(differing[:12]) or "its value columns"
-    return (f"holds results of another run, so it cannot be resumed: the inputs differ in: "
-            f"{listed}; choose another --out for the new run")
+def _run_kind(inputs: Mapping[str, Any]) -> str:
+    """What wrote a store: a search records its method, a sweep does not."""
+    return "search" if "search" in inputs else "sweep"
 
 
 def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
