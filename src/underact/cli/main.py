@@ -166,13 +166,40 @@ def demo(
 @app.command()
 def hand(
     hand_file: HandArgument,
+    mjcf: Annotated[Path | None, typer.Option(
+        metavar="OUT.xml", help="Also write the MJCF MuJoCo compiles the hand to: for a URDF, "
+                                "the file to add tendons, actuators and joint springs to "
+                                "(URDF has none).")] = None,
 ) -> None:
-    """Show what underact reads from a hand: joints, springs, limits, tendons, actuators."""
+    """Show what underact reads from a hand: joints, springs, limits, tendons, actuators.
+
+    Example: underact hand gripper.urdf --mjcf gripper.xml
+    """
     def run() -> int:
+        from underact.atomic import write_text_atomic
         from underact.cli.render import render_hand
         from underact.model.hand import Hand
+        from underact.model.urdf import is_urdf
 
-        render_hand(Hand.from_file(hand_file), console())
+        model = Hand.from_file(hand_file)
+        render_hand(model, console())
+        urdf = is_urdf(hand_file)
+        if urdf and not model.actuator_names:
+            Console(stderr=True).print(
+                f"note: {hand_file} has no tendons, actuators or joint springs (URDF cannot "
+                "declare them): write its MJCF with --mjcf OUT.xml and add them there "
+                "(docs/conventions.md, URDF hands)", highlight=False, markup=False,
+                soft_wrap=True)
+        elif not model.actuator_names:
+            Console(stderr=True).print(f"note: {hand_file} has no tendon actuators: only its "
+                                       "joint springs can press on an object", highlight=False,
+                                       markup=False, soft_wrap=True)
+        if mjcf is not None:
+            source = "URDF" if urdf else "MJCF"
+            write_text_atomic(mjcf, f"<!-- written by underact from the {source} {hand_file}; "
+                              "add <tendon>, <actuator> and joint stiffness/springref here -->\n"
+                              + model.make_spec().to_xml())
+            Console(stderr=True).print(f"wrote {mjcf}", highlight=False, markup=False)
         return 0
 
     guard(run)

@@ -40,6 +40,7 @@ import numpy as np
 
 from underact.exceptions import ModelError, format_choices
 from underact.model.pose import Pose
+from underact.model.urdf import is_urdf, urdf_spec
 from underact.typed import BoolArray, FloatArray
 from underact.warnings import ModelWarning
 
@@ -182,18 +183,24 @@ class Hand:
     # ------------------------------------------------------------------ loading
     @classmethod
     def from_file(cls, path: str | Path) -> Hand:
-        """Load an MJCF (or URDF, which MuJoCo compiles) file.
+        """Load an MJCF or URDF file.
+
+        A URDF is compiled by MuJoCo with its root link kept as the hand's base and its mesh
+        names resolved (``package://`` too); it brings no tendons, actuators or springs
+        (:mod:`underact.model.urdf`).
 
         Raises
         ------
         ModelError
-            The file is missing, does not compile, or uses unsupported joints.
+            The file is missing, does not compile, or uses unsupported joints; a URDF's mesh is
+            not found.
         """
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"{path}: hand file not found")
+        spec = urdf_spec(path) if is_urdf(path) else None
         try:
-            model = mujoco.MjModel.from_xml_path(str(path))
+            model = spec.compile() if spec else mujoco.MjModel.from_xml_path(str(path))
         except ValueError as err:
             raise ModelError(f"{path}: MuJoCo could not compile the hand: {err}") from err
         hand = cls(model, source=str(path))
@@ -303,7 +310,8 @@ class Hand:
         """A fresh, editable ``MjSpec`` of this hand (for composing scenes)."""
         if self._xml is not None:
             return mujoco.MjSpec.from_string(self._xml)
-        return mujoco.MjSpec.from_file(str(self._path or self.source))
+        path = Path(self._path or self.source)
+        return urdf_spec(path) if is_urdf(path) else mujoco.MjSpec.from_file(str(path))
 
     # ------------------------------------------------------------------ validation
     def _check_joints(self) -> None:
