@@ -249,3 +249,20 @@ def test_resuming_a_search_as_a_sweep_says_which_run_it_is(tmp_path: Path) -> No
                      "--out", out, "--resume"), "holds a search run, not a sweep",
              "underact search ... --resume")
     assert _rows(out) == rows
+
+
+def test_a_resumed_sweep_keeps_the_record_of_every_call(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ("sweep", "sdm", "--objects", "glass", "--approaches", "2", "--grid", GRID,
+            "--out", out)
+    _ok(_invoke(*args))
+    first = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    _ok(_invoke(*args, "--resume"))
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["runs"] == [first["run"], summary["run"]]
+    assert summary["run"]["computed_now"] == 0 and first["run"]["computed_now"] == 4
+    assert summary["computed_seconds"] == pytest.approx(
+        first["run"]["seconds_now"] + summary["run"]["seconds_now"], abs=2e-3)
+    _ok(_invoke("report", out, "--out", tmp_path / "report"))
+    page = (tmp_path / "report" / "index.html").read_text(encoding="utf-8")
+    assert "seconds computing, all calls" in page

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import sqlite3
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -230,11 +231,14 @@ def _write_summary(out: Path, spec: SweepSpec, scores: SweepScores, run: Any, wh
                    rows: int) -> None:
     from underact.report.figures import plot_design_contours
 
-    summary = {"inputs": spec.inputs(), "scores": scores.to_dict(),
-               "run": {"evaluations": run.evaluations, "computed_now": run.computed,
-                       "seconds_now": round(run.seconds, 3),
-                       "evaluations_per_s": round(run.rate, 2) if run.computed else None,
-                       "executor": where, "rows": rows}}
+    inputs = spec.inputs()
+    this_run = {"evaluations": run.evaluations, "computed_now": run.computed,
+                "seconds_now": round(run.seconds, 3),
+                "evaluations_per_s": round(run.rate, 2) if run.computed else None,
+                "executor": where, "rows": rows}
+    runs = [*_earlier_runs(out / "summary.json", inputs), this_run]
+    summary = {"inputs": inputs, "scores": scores.to_dict(), "run": this_run, "runs": runs,
+               "computed_seconds": round(sum(r["seconds_now"] for r in runs), 3)}
     write_json_atomic(out / "summary.json", summary)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
@@ -254,6 +258,22 @@ def _write_summary(out: Path, spec: SweepSpec, scores: SweepScores, run: Any, wh
         plot_design_contours(x.name, np.array(x.values), y.name, np.array(y.values), maps,
                              out / "fig3.png", optimum=(float(best[0]), float(best[1])),
                              title="Stable grasps per design (normalised per object)")
+
+
+def _earlier_runs(path: Path, inputs: dict[str, Any]) -> list[dict[str, Any]]:
+    """The calls that computed this sweep before (a resumed run's summary.json keeps them).
+
+    A call killed before it wrote its summary is not among them.
+    """
+    try:
+        earlier = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    if not isinstance(earlier, dict) or earlier.get("inputs") != json.loads(json.dumps(inputs)):
+        return []
+    runs = earlier.get("runs", [earlier["run"]] if isinstance(earlier.get("run"), dict) else [])
+    return [r for r in runs if isinstance(r, dict) and isinstance(r.get("seconds_now"),
+                                                                  int | float)]
 
 
 def _print_scores(scores: SweepScores, run: Any) -> None:

@@ -530,7 +530,10 @@ def _search_best_counts(document: Mapping[str, Any], best: int) -> str:
 
 
 def _sweep_inputs(summary: Mapping[str, Any]) -> _Section:
-    inputs, timing = dict(summary["inputs"]), summary.get("run", {})
+    inputs, timing = dict(summary["inputs"]), dict(summary.get("run", {}))
+    if isinstance(summary.get("runs"), list):  # a resumed sweep: every call that computed it
+        timing["calls"] = len(summary["runs"])
+        timing["seconds computing, all calls"] = summary.get("computed_seconds")
     hand = inputs.pop("hand", {})
     space = inputs.pop("design_space", {})
     grid = inputs.pop("grid", {})
