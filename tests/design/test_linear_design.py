@@ -106,6 +106,12 @@ def test_the_optimum_respects_the_file_and_exports_to_mjcf(setup, tmp_path: Path
     (DESIGN.replace("arm3 = -2.0", "arm4 = -2.0"), "unknown parameter 'arm4'"),
     ("[[parameter]]\nname = 1\n", "name"),
     ("this is = = not toml", "invalid TOML"),
+    (DESIGN.replace('joints = ["left_j3", "right_j3"]', 'joints = ["left_j2", "right_j3"]')
+     + '[[parameter]]\nname = "k2"\nkind = "stiffness"\njoints = ["left_j2"]\nmin = 0.001\n'
+       'max = 0.01\n', r"parameter\[3\]: 'k2' and 'k3' both set the stiffness of joint 'left_j2'"),
+    (DESIGN.replace('entries = [["left_flexor", "left_j3"], ["right_flexor", "right_j3"]]',
+                    'entries = [["left_flexor", "left_j3"], ["right_flexor", "right_j1"]]'),
+     "'arm3' and 'arm1' both set the moment arm of tendon 'right_flexor' on joint 'right_j1'"),
 ])
 def test_bad_design_files_name_the_file_and_field(tmp_path: Path, text: str,
                                                   match: str) -> None:

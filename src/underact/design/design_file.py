@@ -188,10 +188,30 @@ def load_design(path: str | Path) -> DesignSpace:
     names = [p.name for p in parameters]
     if len(set(names)) != len(names):
         raise _error(source, "parameter", f"duplicate names in {names}")
+    _check_disjoint(parameters, source)
     equalities = tuple(_equality(raw, i, source, set(names))
                        for i, raw in enumerate(document.get("equality", [])))
     return DesignSpace(parameters=parameters, equalities=equalities, tendon_force=force,
                        source=source)
+
+
+def _check_disjoint(parameters: tuple[DesignParameter, ...], source: str) -> None:
+    """Each MJCF entry (a tendon's coefficient on a joint, a joint's stiffness) is one value.
+
+    Two parameters on one entry would enter the torques as their sum, while the MJCF can hold
+    only one of them.
+    """
+    owner: dict[tuple[str, ...], str] = {}
+    for index, parameter in enumerate(parameters):
+        for entry in parameter.entries:
+            key = (parameter.kind, *entry)
+            if key in owner:
+                what = (f"the stiffness of joint {entry[0]!r}" if parameter.kind == "stiffness"
+                        else f"the moment arm of tendon {entry[0]!r} on joint {entry[1]!r}")
+                raise _error(source, f"parameter[{index}]",
+                             f"{parameter.name!r} and {owner[key]!r} both set {what}; "
+                             "an MJCF entry takes one parameter")
+            owner[key] = parameter.name
 
 
 def _equality(raw: Any, index: int, source: str,
