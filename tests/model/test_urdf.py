@@ -133,3 +133,14 @@ def test_the_mjcf_of_a_urdf_takes_the_documented_tendons(tmp_path: Path) -> None
                                          contact_bodies=[], contact_points=np.zeros((0, 3)),
                                          limit_tolerance=1e-9)
     np.testing.assert_allclose(kinematics.tendon_jacobian, [[-0.01, 0.01]])  # L = Σ c_j q_j
+
+
+def test_a_negative_joint_stiffness_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "finger.xml"
+    urdf = tmp_path / "finger.urdf"
+    urdf.write_text(_finger_urdf(), encoding="utf-8")
+    text = Hand.from_file(urdf).make_spec().to_xml()
+    path.write_text(text.replace('<joint name="j2"', '<joint name="j2" stiffness="-0.01"'),
+                    encoding="utf-8")
+    with pytest.raises(ModelError, match=r"finger\.xml: joint stiffness must be ≥ 0.*\['j2'\]"):
+        Hand.from_file(path)

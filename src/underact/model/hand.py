@@ -175,6 +175,10 @@ class Hand:
         self._body_ids = {name: index + 1 for index, name in enumerate(self.body_names)}
         self._ranges = _read_only(self._joint_ranges())
         self._stiffness = _read_only(np.array(model.jnt_stiffness, dtype=float))
+        negative = [n for n, k in zip(self.joint_names, self._stiffness, strict=True) if k < 0]
+        if negative:
+            raise ModelError(f"{self.source}: joint stiffness must be ≥ 0 (a spring pulls back "
+                             f"to its rest angle); negative on {negative}")
         self._rest = _read_only(np.array(model.qpos_spring, dtype=float))
         self._tendon_pattern = self._sparse_tendon_pattern()
         self._views = _MuJoCoViews(model.body_pos, model.body_quat, self._data.qpos,
