@@ -127,3 +127,75 @@ def test_pool_help_teaches(runner: CliRunner) -> None:
     assert result.exit_code == 0
     for needle in ("force closure", "--min-epsilon", "CoACD", "Example"):
         assert needle in result.stdout
+
+
+@pytest.mark.parametrize(("document", "needles"), [
+    ({"joints": {f"left_j{i}": f"right_j{i}" for i in (1, 2, 3)}, "rotation": [1, 0, 0, 0]},
+     ("is not a symmetry", "mm")),  # the pairing without the half turn
+    ({"joints": {"left_j1": "right_j1"}, "rotation": [0, 0, 0, 1]},
+     ("is not a symmetry",)),  # an incomplete pairing
+    ({"joints": {f"left_j{i}": f"right_j{i}" for i in (1, 2, 3)}, "rotation": [0, 0, 1, 1]},
+     ("rotation", "unit quaternion")),
+], ids=["no-rotation", "one-pair-only", "not-a-unit-quaternion"])
+def test_transpose_refuses_a_map_that_is_not_a_symmetry(
+        runner: CliRunner, pool: Path, tmp_path: Path, document: dict[str, object],
+        needles: tuple[str, ...]) -> None:
+    symmetry = tmp_path / "symmetry.json"
+    symmetry.write_text(json.dumps(document))
+    out = tmp_path / "t.json"
+    bad = runner.invoke(app, ["pool", "transpose", str(pool), "--map", str(symmetry),
+                              "--out", str(out)])
+    assert bad.exit_code == 1 and "Traceback" not in bad.output, bad.output
+    assert "symmetry.json" in bad.stderr
+    for needle in needles:
+        assert needle in bad.stderr, bad.stderr
+    assert not out.exists()
+
+
+def test_transpose_of_a_pool_of_another_hand_is_one_error(runner: CliRunner, pool: Path,
+                                                          tmp_path: Path) -> None:
+    bad = runner.invoke(app, ["pool", "transpose", str(pool), "--hand", "planar-gripper",
+                              "--out", str(tmp_path / "t.json")])
+    assert bad.exit_code == 1 and "Traceback" not in bad.output, bad.output
+    assert bad.stderr.startswith("error: ") and "another hand" in bad.stderr, bad.output
+
+
+def test_no_command_writes_over_its_input(runner: CliRunner, pool: Path, tmp_path: Path) -> None:
+    before = pool.read_bytes()
+    hand = pool.parent / "two-finger.xml"
+    for args, needle in (
+            (["analyze", str(hand), str(pool), "--total-tension", "10", "--out", str(pool)],
+             "is the input"),
+            (["pool", "transpose", str(pool), "--out", str(pool)], "is the input"),
+            (["render", str(hand), str(pool), "--grasp", load_grasps(pool).grasps[0].id,
+              "--out", str(pool)], "give a name ending in .png"),
+            (["render", str(hand), str(pool), "--grasp", load_grasps(pool).grasps[0].id,
+              "--out", str(tmp_path / "g.jpg")], "give a name ending in .png"),
+            (["hand", str(hand), "--mjcf", str(hand)], "is the input")):
+        result = runner.invoke(app, args)
+        assert result.exit_code == 1 and needle in result.stderr, (args, result.output)
+    assert pool.read_bytes() == before and not (tmp_path / "g.jpg").exists()
+    assert load_grasps(pool).hand_sha256 is not None  # the hand file is intact too
+    from underact.model.grasp_file import sha256_file
+
+    assert sha256_file(hand) == load_grasps(pool).hand_sha256
+
+
+def test_an_edited_copy_of_a_builtin_hand_is_never_overwritten(runner: CliRunner,
+                                                               tmp_path: Path) -> None:
+    mine = tmp_path / "two-finger.xml"
+    mine.write_text("<!-- my edited hand -->\n", encoding="utf-8")
+    result = runner.invoke(app, ["pool", "generate", "--hand", "two-finger", "--objects", "can",
+                                 "--spacing", "0.08", "--out", str(tmp_path / "q.json")])
+    assert result.exit_code == 1 and "is not the built-in 'two-finger' hand" in result.stderr
+    assert mine.read_text(encoding="utf-8") == "<!-- my edited hand -->\n"
+    assert not (tmp_path / "q.json").exists()
+
+
+def test_an_actuator_given_twice_is_refused(runner: CliRunner, pool: Path) -> None:
+    hand = pool.parent / "two-finger.xml"
+    for option, first, second in (("--tendon-force", "hand=20", "hand=30"),
+                                  ("--tension-bounds", "hand=0:10", "hand=0:20")):
+        result = runner.invoke(app, ["analyze", str(hand), str(pool), option, first, option,
+                                     second])
+        assert result.exit_code == 1 and "'hand' is given twice" in result.stderr, result.output

@@ -56,6 +56,29 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
     (file or sys.stderr).write(f"warning: {category.__name__}: {message}\n")
 
 
+def check_output_file(out: Path, *inputs: Path | None, option: str = "--out",
+                      suffix: str | None = None) -> None:
+    """Refuse, before any work, an output file that cannot or must not be written.
+
+    That is: one of the command's ``inputs`` (it would be overwritten), a folder, a file in a
+    folder that is missing or is a file, or (``suffix``, e.g. ``".png"``) another kind of file.
+    """
+    if suffix is not None and out.suffix.lower() != suffix:
+        raise InputError(f"{option} {out}: the file written is {suffix[1:].upper()}; give a name "
+                         f"ending in {suffix}")
+    for given in inputs:
+        if given is not None and given.exists() and out.exists() and out.samefile(given):
+            raise InputError(f"{option} {out} is the input {given}: writing it would destroy "
+                             "the input; choose another file")
+    if out.is_dir():
+        raise InputError(f"{option} {out}: is a folder; give a file name")
+    parent = out.parent
+    if parent.exists() and not parent.is_dir():
+        raise InputError(f"{option} {out}: {parent} is a file, not a folder")
+    if not parent.exists():
+        raise InputError(f"{option} {out}: the folder {parent} does not exist")
+
+
 def make_folder(folder: Path) -> None:
     """Create ``folder`` (and parents); failure is an InputError naming it."""
     try:

@@ -21,6 +21,7 @@ from underact.cli.common import (
     EXIT_NOT_STABLE,
     STATE,
     HandArgument,
+    check_output_file,
     console,
     guard,
     make_folder,
@@ -126,6 +127,8 @@ def analyze(
         actuation = parse_actuation(tendon_forces=tendon_force or [],
                                     total_tension=total_tension,
                                     tension_bounds=tension_bounds or [])
+        if out is not None:
+            check_output_file(out, hand_file, grasps_file)
         return _analyze_files(hand_file, grasps_file, actuation=actuation, backend=backend,
                               friction_edges=friction_edges, as_json=as_json, out=out,
                               details=details, fail_on_unstable=fail_on_unstable)
@@ -195,6 +198,7 @@ def hand(
                                        "joint springs can press on an object", highlight=False,
                                        markup=False, soft_wrap=True)
         if mjcf is not None:
+            check_output_file(mjcf, hand_file)
             source = "URDF" if urdf else "MJCF"
             write_text_atomic(mjcf, f"<!-- written by underact from the {source} {hand_file}; "
                               "add <tendon>, <actuator> and joint stiffness/springref here -->\n"

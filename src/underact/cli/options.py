@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from underact.analysis.actuation import ActuationMode, GivenTension, TensionBounds, TotalTension
 from underact.exceptions import ProblemDefinitionError
@@ -46,14 +46,19 @@ def parse_actuation(*, tendon_forces: Sequence[str], total_tension: float | None
     if total_tension is not None:
         return TotalTension(total_tension)
     if tendon_forces:
-        forces = {}
+        forces: dict[str, float] = {}
         for item in tendon_forces:
             name, value = _split(item, "--tendon-force", "NAME=NEWTONS")
+            _once(name, forces, "--tendon-force")
             forces[name] = _parse_number(value, "--tendon-force", item)
         return GivenTension(forces)
-    lower, upper = {}, {}
+    lower: dict[str, float] = {}
+    upper: dict[str, float] = {}
+    seen: dict[str, str] = {}
     for item in tension_bounds:
         name, value = _split(item, "--tension-bounds", "NAME=LO:HI (either may be empty)")
+        _once(name, seen, "--tension-bounds")
+        seen[name] = item
         lo, sep, hi = value.partition(":")
         if not sep:
             raise ProblemDefinitionError(f"--tension-bounds {item!r}: expected NAME=LO:HI")
@@ -62,3 +67,9 @@ def parse_actuation(*, tendon_forces: Sequence[str], total_tension: float | None
         if hi:
             upper[name] = _parse_number(hi, "--tension-bounds", item)
     return TensionBounds(lower=lower, upper=upper)
+
+
+def _once(name: str, given: Mapping[str, object], option: str) -> None:
+    if name in given:
+        raise ProblemDefinitionError(f"{option}: {name!r} is given twice; give each actuator "
+                                     "once")

@@ -4,18 +4,21 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 from rich.console import Console
 
-from underact.cli.common import eta_progress, make_folder
+from underact.cli.common import check_output_file, eta_progress, make_folder
 from underact.exceptions import InputError, ModelError
 from underact.model.hand import Hand
 
 if TYPE_CHECKING:
     from underact.model.annotations import Symmetry
+    from underact.model.grasp import Grasp
     from underact.model.objects import Unit
 
 
@@ -32,6 +35,8 @@ def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: floa
     if not object_names:
         raise InputError("--objects lists no object")
     make_folder(out.resolve().parent)  # before the work, not after it
+    check_output_file(out, *(Path(n) for n in object_names), Path(hand))
+    _builtin_beside(hand, out)  # refused now if it would overwrite another file, not after
     hand_model = _load_hand(hand)
     objects = [get_object(name, unit=unit) for name in object_names]
     settings = PoolSettings(spacing=spacing, rolls=rolls, min_epsilon=min_epsilon,
@@ -70,6 +75,7 @@ def run_transpose(*, pool: Path, out: Path, symmetry_map: Path | None,
     from underact.model.pool import GraspRecord
     from underact.model.transpose import body_map, transpose_grasp
 
+    check_output_file(out, pool, symmetry_map)
     grasp_set = load_grasps(pool)
     if hand is not None:
         hand_model = _load_hand(hand)
@@ -81,6 +87,8 @@ def run_transpose(*, pool: Path, out: Path, symmetry_map: Path | None,
                 else HandAnnotations.of(hand_model).symmetry)
     if symmetry is None:
         raise ModelError(f"{hand_model.source} declares no symmetry; pass --map SYMMETRY.json")
+    _check_same_joints(pool, grasp_set.grasps, hand_model)
+    _check_is_symmetry(symmetry_map or Path(hand_model.source), hand_model, symmetry)
     bodies = body_map(hand_model, symmetry)
     mirrored = {r.transpose_of for r in grasp_set.records.values() if r.transpose_of}
     originals = [g for g in grasp_set.grasps if g.id not in mirrored and (
@@ -108,6 +116,38 @@ def run_transpose(*, pool: Path, out: Path, symmetry_map: Path | None,
     return 0
 
 
+def _check_same_joints(pool: Path, grasps: Sequence[Grasp], hand: Hand) -> None:
+    """The pool's grasps must pose this hand's joints (a pool of another hand is refused)."""
+    joints = set(hand.joint_names)
+    for grasp in grasps:
+        if set(grasp.joint_values) != joints:
+            other = sorted(set(grasp.joint_values) ^ joints)
+            raise InputError(f"{pool}: grasp {grasp.id!r} poses joints that {hand.source} "
+                             f"does not have, or not all of its joints (differing: {other}); "
+                             "was the pool made with another hand? pass its --hand")
+
+
+_SYMMETRY_TOLERANCE = 1e-6  # [m]: geometry a symmetry maps may miss its image by
+
+
+def _check_is_symmetry(source: Path, hand: Hand, symmetry: Symmetry) -> None:
+    """Refuse a map under which the hand does not cover itself (its transposes would be wrong).
+
+    Checked at three postures spread over the joint ranges (:func:`symmetry_error`).
+    """
+    from underact.model.transpose import symmetry_error
+
+    ranges = np.clip(hand.joint_ranges, -np.pi, np.pi)
+    for fraction in (0.25, 0.5, 0.8):
+        posture = ranges[:, 0] + fraction * (ranges[:, 1] - ranges[:, 0])
+        miss = symmetry_error(hand, symmetry, posture)
+        if not miss <= _SYMMETRY_TOLERANCE:
+            raise InputError(f"{source}: is not a symmetry of {hand.source}: under it the hand "
+                             f"does not cover itself (a part misses its image by "
+                             f"{1e3 * miss:.1f} mm), so its transposes would not be grasps of "
+                             "this hand; check the joint pairs and the rotation")
+
+
 def _load_hand(hand: str) -> Hand:
     from underact.model.builtin_hands import load_hand
 
@@ -120,11 +160,31 @@ def _hand_reference(hand: str, out: Path) -> tuple[str | None, str | None]:
     from underact.model.builtin_hands import BUILTIN_HANDS, builtin_hand_xml
     from underact.model.grasp_file import sha256_file
 
-    path = Path(hand)
-    if hand in BUILTIN_HANDS:
-        path = out.resolve().parent / f"{hand}.xml"
+    path = _builtin_beside(hand, out) or Path(hand)
+    if hand in BUILTIN_HANDS and not path.is_file():
         write_text_atomic(path, builtin_hand_xml(hand))
     return os.path.relpath(path.resolve(), out.resolve().parent), sha256_file(path)
+
+
+def _builtin_beside(hand: str, out: Path) -> Path | None:
+    """Where a built-in hand's MJCF goes (beside OUT); None for a hand file.
+
+    Raises
+    ------
+    InputError
+        Another file is there (a user's edited copy): it is never overwritten.
+    """
+    from underact.model.builtin_hands import BUILTIN_HANDS, builtin_hand_xml
+
+    if hand not in BUILTIN_HANDS:
+        return None
+    path = out.resolve().parent / f"{hand}.xml"
+    if path.exists() and (not path.is_file()
+                          or path.read_bytes() != builtin_hand_xml(hand).encode("utf-8")):
+        raise InputError(f"{path}: exists and is not the built-in {hand!r} hand, which the pool "
+                         "writes there (and names as its hand); move that file, or write the "
+                         "pool into another folder")
+    return path
 
 
 def _read_symmetry(path: Path, hand: Hand) -> Symmetry:
@@ -141,6 +201,11 @@ def _read_symmetry(path: Path, hand: Hand) -> Symmetry:
             or not isinstance(raw.get("rotation"), list)):
         raise InputError(f'{path}: expected {{"joints": {{"A": "B", …}}, "rotation": '
                          f"[w, x, y, z]}}, got {str(raw)[:200]}")
+    rotation = raw["rotation"]
+    if (len(rotation) != 4 or not all(isinstance(v, int | float) for v in rotation)
+            or abs(float(np.linalg.norm(rotation)) - 1.0) > 1e-6):
+        raise InputError(f"{path}: rotation: a unit quaternion [w, x, y, z] (norm 1 within "
+                         f"1e-6), got {rotation}")
     try:
         return make_symmetry(raw["joints"], raw["rotation"], hand)
     except ModelError as err:

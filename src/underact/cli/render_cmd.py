@@ -6,6 +6,7 @@ Register with ``app.command("render", epilog=EPILOG)(render)``.
 from __future__ import annotations
 
 import difflib
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -13,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from underact.cli.common import EXIT_ERROR, HandArgument, guard
+from underact.cli.common import EXIT_ERROR, HandArgument, check_output_file, guard
 from underact.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -74,8 +75,10 @@ def render(
             actuation = parse_actuation(tendon_forces=tendon_force or [],
                                         total_tension=total_tension,
                                         tension_bounds=tension_bounds or [])
+        picture = out or Path(re.sub(r"[^\w.-]", "_", grasp) + ".png")  # stays in this folder
+        check_output_file(picture, hand_file, grasps_file, suffix=".png")
         return _render_file(hand_file, grasps_file, grasp_id=grasp,
-                            out=out or Path(f"{grasp}.png"), actuation=actuation,
+                            out=picture, actuation=actuation,
                             backend=backend, friction_edges=friction_edges,
                             size=(width, height))
 
