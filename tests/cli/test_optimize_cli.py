@@ -121,3 +121,49 @@ def test_optimize_any_hand_with_a_design_file(tmp_path: Path) -> None:
     assert optimised.joint_names == Hand.from_file(hand).joint_names
     missing = runner.invoke(app, ["optimize", str(hand), "--out", str(out)])
     assert missing.exit_code == 1 and "--design" in missing.stderr
+
+
+def test_optimize_refuses_what_it_would_ignore_overwrite_or_misread(
+        small_pool: Path, tmp_path: Path) -> None:
+    from underact.model.builtin_hands import two_finger_xml
+
+    runner = CliRunner()
+    hand, design = tmp_path / "two_finger.xml", tmp_path / "design.toml"
+    hand.write_text(two_finger_xml())
+    design.write_text('[[parameter]]\nname = "arm1"\nkind = "moment_arm"\n'
+                      'entries = [["left_flexor", "left_j1"], ["right_flexor", "right_j1"]]\n'
+                      'min = 0.004\nmax = 0.012\n')
+    pool = tmp_path / "pool.json"
+    assert runner.invoke(app, ["pool", "generate", "--hand", str(hand), "--objects", "can",
+                               "--no-linf", "--out", str(pool)]).exit_code == 0
+    renamed = tmp_path / "renamed.json"
+    renamed.write_text(pool.read_text().replace('"left_j1"', '"left_jX"'))
+    cases = [
+        (["gripper", "--pool", small_pool, "--design", design], "--design would be ignored"),
+        (["gripper", "--pool", small_pool, "--spacing", "0.05"], "--spacing would be ignored"),
+        ([hand, "--pool", pool, "--design", design, "--workers", "2"],
+         "--workers would be ignored"),
+        ([hand, "--pool", renamed, "--design", design], "made with another hand"),
+    ]
+    for args, needle in cases:
+        result = runner.invoke(app, ["optimize", *map(str, args), "--out", str(tmp_path / "x")])
+        assert result.exit_code == 1 and needle in result.stderr, (args, result.output)
+    assert not (tmp_path / "x").exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "design.json").write_text('{"my": "own"}\n')
+    result = runner.invoke(app, ["optimize", str(hand), "--pool", str(pool), "--design",
+                                 str(design), "--out", str(mine)])
+    assert result.exit_code == 1 and "holds other files" in result.stderr, result.output
+    assert (mine / "design.json").read_text() == '{"my": "own"}\n'
+    out = tmp_path / "run"
+    for _ in range(2):  # an earlier run of the same kind is replaced
+        result = runner.invoke(app, ["optimize", str(hand), "--pool", str(pool), "--design",
+                                     str(design), "--out", str(out)])
+        assert result.exit_code == 0, result.output
+        assert "another version of the hand" not in result.stderr
+    for args in ([hand, "--pool", small_pool, "--design", design],  # a paper-gripper pool
+                 ["gripper", "--pool", pool]):  # a two-finger pool on the paper gripper
+        result = runner.invoke(app, ["optimize", *map(str, args), "--out",
+                                     str(tmp_path / f"w{len(args)}")])
+        assert "another version of the hand" in result.stderr, (args, result.output)

@@ -9,6 +9,7 @@ from typing import Annotated, Any, TextIO
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -77,6 +78,22 @@ def check_output_file(out: Path, *inputs: Path | None, option: str = "--out",
         raise InputError(f"{option} {out}: {parent} is a file, not a folder")
     if not parent.exists():
         raise InputError(f"{option} {out}: the folder {parent} does not exist")
+
+
+def warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path, *,
+                       actual: str | None = None) -> None:
+    """A warning line when a grasp file records another hand than ``hand_file``.
+
+    ``actual``: the hand's sha256, where it is not ``hand_file``'s bytes (a built-in hand).
+    """
+    from underact.model.grasp_file import sha256_file
+
+    actual = actual or sha256_file(hand_file)
+    if recorded is not None and recorded != actual:
+        Console(stderr=True).print(
+            f"[yellow]warning:[/] {escape(str(grasps_file))} records hand sha256 "
+            f"{recorded[:12]}…, but {escape(str(hand_file))} has {actual[:12]}…: "
+            "the grasps were made for another version of the hand", highlight=False)
 
 
 def make_folder(folder: Path) -> None:

@@ -25,6 +25,7 @@ from underact.cli.common import (
     console,
     guard,
     make_folder,
+    warn_if_other_hand,
 )
 
 app = typer.Typer(
@@ -232,7 +233,7 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
 
     grasp_set = load_grasps(grasps_file)
     hand_model = Hand.from_file(hand_file)
-    _warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
     _prepare_backend(backend)
     with progress_bar(len(grasp_set), "analysing grasps") as advance:
         results = analyze_grasps(hand_model, grasp_set.grasps, actuation=actuation,
@@ -253,16 +254,6 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
     if fail_on_unstable and any(r.verdict is not Verdict.STABLE for r in results):
         return EXIT_NOT_STABLE
     return 0
-
-
-def _warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path) -> None:
-    from underact.model.grasp_file import sha256_file
-
-    if recorded is not None and recorded != sha256_file(hand_file):
-        Console(stderr=True).print(
-            f"[yellow]warning:[/] {escape(str(grasps_file))} records hand sha256 "
-            f"{recorded[:12]}…, but {escape(str(hand_file))} has {sha256_file(hand_file)[:12]}…: "
-            "the grasps were made for another version of the hand", highlight=False)
 
 
 def _prepare_backend(backend: str) -> None:

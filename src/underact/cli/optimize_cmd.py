@@ -28,23 +28,41 @@ EPILOG = (
 def optimize(
     target: Annotated[str, typer.Argument(metavar="TARGET",
                                           help="'gripper' (the paper's study) or HAND.xml.")],
-    out: Annotated[Path, typer.Option(help="Run folder (created).")] = Path("runs/gripper"),
+    out: Annotated[Path | None, typer.Option(
+        help="Run folder: new, empty, or an earlier optimize run of the same target (default: "
+             "runs/gripper for 'gripper', runs/HAND-optimize for HAND.xml).")] = None,
     pool: Annotated[Path | None, typer.Option(help="Pool to optimise over (for 'gripper': "
                                               "made with the paper gripper; default: "
                                               "generated).")] = None,
     design: Annotated[Path | None, typer.Option(help="DESIGN.toml (HAND.xml targets).")] =
     None,
-    spacing: Annotated[float, typer.Option(min=1e-3, help="Approach grid spacing of the "
-                                           "generated pool, in m.")] = 0.03,
-    workers: Annotated[int, typer.Option(min=1, help="Processes for pool generation.")] = 1,
+    spacing: Annotated[float | None, typer.Option(
+        min=1e-3, help="'gripper' without --pool: approach grid spacing of the generated pool, "
+                       "in m (default 0.03).")] = None,
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="'gripper' without --pool: processes for pool generation (default 1).")
+    ] = None,
 ) -> None:
     """Optimise linearly entering design parameters over a whole grasp pool (paper §4.3)."""
     def run() -> int:
         from underact.cli.optimize_run import run_gripper, run_hand
+        from underact.exceptions import InputError
 
+        generating = target == "gripper" and pool is None
+        unused = [name for name, value in (("--spacing", spacing), ("--workers", workers))
+                  if value is not None and not generating]
+        if target == "gripper" and design is not None:
+            unused.append("--design")
+        if unused:
+            raise InputError(f"optimize {target}: {', '.join(unused)} would be ignored ("
+                             "--design is for HAND.xml targets; --spacing and --workers for "
+                             "'gripper' without --pool); leave them out")
         if target == "gripper":
-            return run_gripper(out=out, pool=pool, spacing=spacing, workers=workers)
-        return run_hand(hand_file=Path(target), pool=pool, design=design, out=out)
+            return run_gripper(out=out or Path("runs/gripper"), pool=pool,
+                               spacing=0.03 if spacing is None else spacing,
+                               workers=workers or 1)
+        return run_hand(hand_file=Path(target), pool=pool, design=design,
+                        out=out or Path("runs") / f"{Path(target).stem}-optimize")
 
     guard(run)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import time
@@ -15,11 +16,12 @@ from rich.console import Console
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.common import console, make_folder
+from underact.cli.common import console, make_folder, warn_if_other_hand
 from underact.design.global_qp import GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow
 from underact.exceptions import InputError
 from underact.model.grasp import Grasp
+from underact.model.hand import Hand
 
 _COLUMNS = ("l0", "l1", "l2", "k0", "k1", "k2", "r", "d")
 
@@ -30,10 +32,11 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
     from underact.design.gripper_study import run_gripper_study
     from underact.model.builtin_hands import load_hand
 
-    make_folder(out)
+    _run_folder(out, "table1.md", "the paper's gripper study")
     err = Console(stderr=True)
     hand = load_hand("paper-gripper")
-    grasps = _pool_grasps(pool, out, spacing, workers, err)
+    grasps, recorded = _pool_grasps(pool, out, spacing, workers, err)
+    _check_pool_hand(pool, hand, grasps, recorded)
     log_lines: list[str] = []
 
     def log(label: str, result: GlobalDesignResult) -> None:
@@ -54,8 +57,52 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
     return 0
 
 
+def _run_folder(out: Path, marker: str, what: str) -> None:
+    """Create OUT; refuse a file, or a folder of other files than an earlier run of ``what``."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: --out must be a folder; this is a file")
+    if out.is_dir() and any(out.iterdir()) and not _holds_run(out / marker):
+        raise InputError(f"{out}: this folder holds other files than an earlier run of {what} "
+                         f"(no {marker} of one), which the run's outputs could overwrite; "
+                         "choose a new or empty --out")
+    make_folder(out)
+
+
+def _holds_run(marker: Path) -> bool:
+    if marker.suffix != ".json":
+        return marker.is_file()
+    try:  # a user's own design.json is not ours
+        return "parameters_SI" in json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+def _check_pool_hand(pool: Path | None, hand: Hand, grasps: Sequence[Grasp],
+                     recorded: str | None) -> None:
+    """The pool's grasps must pose exactly the hand's joints.
+
+    ``recorded``: the sha256 of the hand the pool names, checked against a built-in ``hand``
+    (a warning where they differ).
+    """
+    if pool is None:
+        return
+    joints = set(hand.joint_names)
+    for grasp in grasps:
+        if set(grasp.joint_values) != joints:
+            raise InputError(f"{pool}: grasp {grasp.id!r} poses the joints "
+                             f"{sorted(grasp.joint_values)}, {hand.source} has "
+                             f"{sorted(joints)}: the pool was made with another hand")
+    from underact.model.builtin_hands import builtin_hand_xml
+
+    if hand.source.startswith("builtin:"):
+        name = hand.source.removeprefix("builtin:")
+        actual = hashlib.sha256(builtin_hand_xml(name).encode("utf-8")).hexdigest()
+        warn_if_other_hand(recorded, Path(f"the built-in {name!r}"), pool, actual=actual)
+
+
 def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
-                 err: Console) -> list[Grasp]:
+                 err: Console) -> tuple[list[Grasp], str | None]:
+    """The grasps of POOL (and the sha256 of the hand it records), or a generated pool."""
     from underact.analysis.pools import PoolSettings, generate_pool
     from underact.model.annotations import HandAnnotations
     from underact.model.builtin_hands import load_hand
@@ -65,10 +112,10 @@ def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
     from underact.model.transpose import transpose_grasp
 
     if pool is not None:
-        grasps = list(load_grasps(pool).grasps)
-        if not grasps:
+        grasp_set = load_grasps(pool)
+        if not grasp_set.grasps:
             raise InputError(f"{pool}: the pool has no grasps")
-        return grasps
+        return list(grasp_set.grasps), grasp_set.hand_sha256
     hand = load_hand("paper-gripper")
     start = time.perf_counter()
     settings = PoolSettings(spacing=spacing, epsilon_linf=False)
@@ -91,7 +138,7 @@ def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
                             "parameters": settings.to_dict(), "seed": None})
     err.print(f"pool: {len(result.grasps)} force-closure grasps + {len(images)} transposes "
               f"in {time.perf_counter() - start:.1f} s", highlight=False, markup=False)
-    return grasps
+    return grasps, None
 
 
 def _write_outputs(out: Path, study: GripperStudy) -> None:
@@ -162,10 +209,13 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
                          "DESIGN.toml ('gripper' is the only built-in target)")
     hand = Hand.from_file(hand_file)
     space = load_design(design)
-    grasps = list(load_grasps(pool).grasps)
+    grasp_set = load_grasps(pool)
+    grasps = list(grasp_set.grasps)
     if not grasps:
         raise InputError(f"{pool}: the pool has no grasps")
-    make_folder(out)
+    warn_if_other_hand(grasp_set.hand_sha256, hand_file, pool)
+    _check_pool_hand(pool, hand, grasps, None)
+    _run_folder(out, "design.json", f"an optimisation of {hand_file}")
     blocks = design_blocks(hand, grasps, space)
     result = solve_global_design(blocks, design_bounds(space), tendon_force=space.tendon_force)
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
