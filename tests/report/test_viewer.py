@@ -307,3 +307,11 @@ def test_set_grasps_swaps_the_browsed_set(viewer: PoolViewer, demo: tuple[Hand, 
         viewer.set_grasps([])
     with pytest.raises(InputError, match="1 results for 2 grasps"):
         viewer.set_grasps(grasps[1:], results=results[:1])
+
+
+def test_a_host_this_machine_cannot_serve_on_is_refused_at_once() -> None:
+    from underact.report.viewer import _check_listenable
+
+    _check_listenable("127.0.0.1")
+    with pytest.raises(InputError, match=r"--host 192\.0\.2\.1: cannot serve on this address"):
+        _check_listenable("192.0.2.1")  # TEST-NET-1 (RFC 5737): assigned to no machine

@@ -233,8 +233,8 @@ def _switch_object(viewer: PoolViewer, shown: _ShownDesign, obj: str, status: An
 
 def _serve(viewer: PoolViewer, serve_seconds: float | None) -> None:
     stderr = Console(stderr=True, highlight=False)
-    stderr.print(f"viewer: {viewer.url}  ({len(viewer.grasps)} grasps; Ctrl-C stops)",
-                 markup=False)
+    stops = "Ctrl-C stops" if serve_seconds is None else f"stops after {serve_seconds:g} s"
+    stderr.print(f"viewer: {viewer.url}  ({len(viewer.grasps)} grasps; {stops})", markup=False)
     try:
         if serve_seconds is None:
             while True:

@@ -231,6 +231,7 @@ class PoolViewer:
         self.current = 0  # index into ``grasps``
         self.trace: ClosingTrace | None = None
         self.drawing: GraspDrawing | None = None
+        _check_listenable(host)
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self._handles: dict[str, Any] = {}
         self._controls()
@@ -541,3 +542,22 @@ def _import_viser() -> Any:
         raise InputError("the viewer needs viser: pip install 'underact[view]'") from err
     return viser
 
+
+def _check_listenable(host: str) -> None:
+    """Refuse a host this machine cannot listen on (viser would try port after port forever).
+
+    Raises
+    ------
+    InputError
+        Naming the host and the system's reason.
+    """
+    import socket
+
+    try:
+        family = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)[0][0]
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.bind((host, 0))
+    except OSError as err:
+        raise InputError(f"--host {host}: cannot serve on this address "
+                         f"({err.strerror or err}); use 127.0.0.1, 0.0.0.0 or one of this "
+                         "machine's addresses") from err
