@@ -122,6 +122,19 @@ def test_demo_writes_both_files(runner: CliRunner, tmp_path: Path) -> None:
     assert set(hand.actuator_names) == {"hand"}
 
 
+def test_demo_reruns_over_its_own_files_but_not_over_a_users(runner: CliRunner,
+                                                              tmp_path: Path) -> None:
+    assert runner.invoke(app, ["demo", "--out", str(tmp_path)]).exit_code == 0
+    assert runner.invoke(app, ["demo", "--out", str(tmp_path)]).exit_code == 0
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "grasps.json").write_text('{"my": "precious"}\n')
+    result = runner.invoke(app, ["demo", "--out", str(mine)])
+    assert result.exit_code == 1 and "not written by 'underact demo'" in result.stderr
+    assert (mine / "grasps.json").read_text() == '{"my": "precious"}\n'
+    assert not (mine / "planar_gripper.xml").exists()
+
+
 def test_demo_json_has_the_documented_shape(runner: CliRunner, tmp_path: Path) -> None:
     document = _json(_run(runner, "demo", "--out", tmp_path, "--json"))
     _, grasps = underact.load_demo()

@@ -152,6 +152,7 @@ def demo(
 
         make_folder(out)
         hand_path, grasps_path = out / "planar_gripper.xml", out / "grasps.json"
+        _check_demo_files(hand_path, grasps_path, demo_hand_xml())
         write_text_atomic(hand_path, demo_hand_xml())
         save_grasps(grasps_path, demo_grasps(), hand_path=hand_path.name,
                     metadata={"source": "underact demo"})
@@ -165,6 +166,25 @@ def demo(
                               fail_on_unstable=False)
 
     guard(run)
+
+
+def _check_demo_files(hand_path: Path, grasps_path: Path, hand_xml: str) -> None:
+    """Refuse to overwrite files of the demo's names that an earlier demo did not write."""
+    from underact.exceptions import InputError
+
+    def demos(path: Path) -> bool:
+        try:
+            if path == hand_path:
+                return path.read_text(encoding="utf-8") == hand_xml
+            document = json.loads(path.read_text(encoding="utf-8"))
+            return bool(document.get("metadata", {}).get("source") == "underact demo")
+        except (OSError, ValueError, AttributeError):
+            return False
+
+    for path in (hand_path, grasps_path):
+        if path.exists() and not demos(path):
+            raise InputError(f"{path}: exists and was not written by 'underact demo'; refusing "
+                             "to overwrite it: choose another --out")
 
 
 @app.command()
