@@ -135,6 +135,23 @@ def test_demo_reruns_over_its_own_files_but_not_over_a_users(runner: CliRunner,
     assert not (mine / "planar_gripper.xml").exists()
 
 
+def test_a_grasp_of_another_hand_names_the_file_grasp_and_field(runner: CliRunner,
+                                                                 tmp_path: Path) -> None:
+    assert runner.invoke(app, ["demo", "--out", str(tmp_path)]).exit_code == 0
+    grasps = tmp_path / "grasps.json"
+    document = json.loads(grasps.read_text())
+    document["grasps"][1]["contacts"][0]["body"] = "left_3"
+    grasps.write_text(json.dumps(document))
+    for command in (["analyze", "-t", "hand=20"], ["render", "--grasp",
+                                                   document["grasps"][1]["id"],
+                                                   "--out", str(tmp_path / "g.png")]):
+        result = runner.invoke(app, [command[0], str(tmp_path / "planar_gripper.xml"),
+                                     str(grasps), *command[1:]])
+        assert result.exit_code == 1, result.output
+        assert (f"grasps.json: grasps[1] ({document['grasps'][1]['id']!r}): contacts[0].body "
+                "'left_3' is not a body of") in result.stderr, result.stderr
+
+
 def test_demo_json_has_the_documented_shape(runner: CliRunner, tmp_path: Path) -> None:
     document = _json(_run(runner, "demo", "--out", tmp_path, "--json"))
     _, grasps = underact.load_demo()

@@ -143,7 +143,7 @@ def test_optimize_refuses_what_it_would_ignore_overwrite_or_misread(
         (["gripper", "--pool", small_pool, "--spacing", "0.05"], "--spacing would be ignored"),
         ([hand, "--pool", pool, "--design", design, "--workers", "2"],
          "--workers would be ignored"),
-        ([hand, "--pool", renamed, "--design", design], "made with another hand"),
+        ([hand, "--pool", renamed, "--design", design], "made for another hand"),
     ]
     for args, needle in cases:
         result = runner.invoke(app, ["optimize", *map(str, args), "--out", str(tmp_path / "x")])

@@ -96,6 +96,35 @@ def warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path,
             "the grasps were made for another version of the hand", highlight=False)
 
 
+def check_grasps_fit(hand: Any, grasps: Any, source: Path, *, only: str | None = None) -> None:
+    """Every grasp of ``source`` poses exactly ``hand``'s joints and touches its bodies.
+
+    ``only``: check the grasp of that id alone (its index in the file is still the one named).
+
+    Raises
+    ------
+    InputError
+        Naming the file, the grasp (index and id) and the field.
+    """
+    from underact.exceptions import format_choices
+
+    joints, bodies = set(hand.joint_names), set(hand.body_names)
+    for index, grasp in enumerate(grasps):
+        if only is not None and grasp.id != only:
+            continue
+        where = f"{source}: grasps[{index}] ({grasp.id!r})"
+        given = set(grasp.joint_values)
+        if given != joints:
+            raise InputError(f"{where}: joint_values name {sorted(given - joints) or 'no'} "
+                             f"unknown joints and miss {sorted(joints - given) or 'none'} of "
+                             f"{hand.source}'s; was it made for another hand?")
+        for number, contact in enumerate(grasp.contacts):
+            if contact.body not in bodies:
+                raise InputError(f"{where}: contacts[{number}].body {contact.body!r} is not a "
+                                 f"body of {hand.source}; bodies: "
+                                 f"{format_choices(hand.body_names)}")
+
+
 def make_folder(folder: Path) -> None:
     """Create ``folder`` (and parents); failure is an InputError naming it."""
     try:

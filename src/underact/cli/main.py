@@ -21,6 +21,7 @@ from underact.cli.common import (
     EXIT_NOT_STABLE,
     STATE,
     HandArgument,
+    check_grasps_fit,
     check_output_file,
     console,
     guard,
@@ -254,6 +255,7 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
     grasp_set = load_grasps(grasps_file)
     hand_model = Hand.from_file(hand_file)
     warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    check_grasps_fit(hand_model, grasp_set.grasps, grasps_file)
     _prepare_backend(backend)
     with progress_bar(len(grasp_set), "analysing grasps") as advance:
         results = analyze_grasps(hand_model, grasp_set.grasps, actuation=actuation,

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.common import console, make_folder, warn_if_other_hand
+from underact.cli.common import check_grasps_fit, console, make_folder, warn_if_other_hand
 from underact.design.global_qp import GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow
 from underact.exceptions import InputError
@@ -86,12 +86,7 @@ def _check_pool_hand(pool: Path | None, hand: Hand, grasps: Sequence[Grasp],
     """
     if pool is None:
         return
-    joints = set(hand.joint_names)
-    for grasp in grasps:
-        if set(grasp.joint_values) != joints:
-            raise InputError(f"{pool}: grasp {grasp.id!r} poses the joints "
-                             f"{sorted(grasp.joint_values)}, {hand.source} has "
-                             f"{sorted(joints)}: the pool was made with another hand")
+    check_grasps_fit(hand, grasps, pool)
     from underact.model.builtin_hands import builtin_hand_xml
 
     if hand.source.startswith("builtin:"):

@@ -14,7 +14,14 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from underact.cli.common import EXIT_ERROR, HandArgument, check_output_file, guard
+from underact.cli.common import (
+    EXIT_ERROR,
+    HandArgument,
+    check_grasps_fit,
+    check_output_file,
+    guard,
+    warn_if_other_hand,
+)
 from underact.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -97,6 +104,8 @@ def _render_file(hand_file: Path, grasps_file: Path, *, grasp_id: str, out: Path
     grasp_set = load_grasps(grasps_file)
     chosen = find_grasp(grasp_set, grasp_id, source=grasps_file)
     hand = Hand.from_file(hand_file)
+    warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    check_grasps_fit(hand, grasp_set.grasps, grasps_file, only=chosen.id)
     result = None
     if actuation is not None:
         _prepare_backend(backend)

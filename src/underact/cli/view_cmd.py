@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.console import Console
 
-from underact.cli.common import guard
+from underact.cli.common import check_grasps_fit, guard, warn_if_other_hand
 from underact.cli.render_cmd import BoundsOption, TendonForce, TotalOption
 from underact.exceptions import InputError
 
@@ -119,6 +119,8 @@ def _file_viewer(hand_file: Path, grasps_file: Path, tendon_force: list[str] | N
 
     grasp_set = load_grasps(grasps_file)
     hand = Hand.from_file(hand_file)
+    warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    check_grasps_fit(hand, grasp_set.grasps, grasps_file)
     results = None
     if tendon_force or total_tension is not None or tension_bounds:
         actuation = parse_actuation(tendon_forces=tendon_force or [],
