@@ -199,3 +199,18 @@ def test_an_actuator_given_twice_is_refused(runner: CliRunner, pool: Path) -> No
         result = runner.invoke(app, ["analyze", str(hand), str(pool), option, first, option,
                                      second])
         assert result.exit_code == 1 and "'hand' is given twice" in result.stderr, result.output
+
+
+def test_stats_lists_an_object_that_kept_no_grasp(runner: CliRunner, tmp_path: Path) -> None:
+    out = tmp_path / "pool.json"
+    made = runner.invoke(app, ["pool", "generate", "--hand", "two-finger", "--objects", "can",
+                               "--spacing", "0.03", "--no-linf", "--out", str(out)])
+    assert made.exit_code == 0, made.output
+    document = json.loads(out.read_text())
+    document["objects"]["can_too"] = dict(document["objects"]["can"])  # an object kept nothing
+    out.write_text(json.dumps(document))
+    result = runner.invoke(app, ["pool", "stats", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert summary["per_object"] == {"can": len(document["grasps"]), "can_too": 0}
+    assert summary["with_quality"] == len(document["grasps"])

@@ -33,7 +33,7 @@ _GENERATE_EPILOG = (
 @pool_app.command("generate", epilog=_GENERATE_EPILOG)
 def generate(
     hand: Annotated[str, typer.Option(metavar="HAND", help="MJCF/URDF file or built-in hand "
-                                      "(two-finger, planar-gripper).")],
+                                      "(paper-gripper, sdm, two-finger, planar-gripper).")],
     objects: Annotated[str, typer.Option(metavar="A,B,…",
                                          help="Comma-separated built-in names or mesh files.")],
     out: Annotated[Path, typer.Option(help="Pool file to write (atomically).")],
@@ -43,6 +43,9 @@ def generate(
     min_epsilon: Annotated[float, typer.Option(min=0.0, help="Keep grasps with epsilon L1 >= "
                                                "this (0: force closure only).")] = 0.0,
     unit: Annotated[str, typer.Option(help="Unit of mesh files: m or mm.")] = "m",
+    mu: Annotated[float | None, typer.Option(
+        min=0.0, help="Friction coefficient of every object (default: each built-in's own, "
+                      "0.5 for a mesh file).")] = None,
     linf: Annotated[bool, typer.Option("--linf/--no-linf", help="Also compute epsilon L-inf "
                                        "of kept grasps (most of the time; else null).")] = True,
     workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
@@ -58,7 +61,8 @@ def generate(
             raise InputError(f"--unit must be 'm' or 'mm', got {unit!r}")
         return run_generate(hand=hand, object_names=[o for o in objects.split(",") if o],
                             out=out, spacing=spacing, rolls=rolls, min_epsilon=min_epsilon,
-                            unit="mm" if unit == "mm" else "m", linf=linf, workers=workers,
+                            unit="mm" if unit == "mm" else "m", mu=mu, linf=linf,
+                            workers=workers,
                             cache_dir=cache_dir,
                             command=_command_line())
 
@@ -123,7 +127,8 @@ def list_objects() -> None:
 
 def pool_summary(grasp_set: Any) -> dict[str, Any]:
     """Counts per object, contacts-per-grasp and ε histograms of a loaded pool."""
-    per_object = Counter(g.object.name for g in grasp_set.grasps)
+    per_object = Counter(dict.fromkeys(grasp_set.objects, 0))  # objects with no grasp show 0
+    per_object.update(g.object.name for g in grasp_set.grasps)
     contacts = Counter(len(g.contacts) for g in grasp_set.grasps)
     epsilons = [r.quality.epsilon_l1 for r in grasp_set.records.values()
                 if r.quality is not None]
@@ -135,7 +140,7 @@ def pool_summary(grasp_set: Any) -> dict[str, Any]:
             "transposes": sum(r.transpose_of is not None for r in grasp_set.records.values()),
             "epsilon_l1_histogram": {"edges": edges[:-1], "counts": histogram},
             "epsilon_l1_median": float(sorted(epsilons)[len(epsilons) // 2]) if epsilons
-            else None}
+            else None, "with_quality": len(epsilons)}
 
 
 def _render_summary(summary: dict[str, Any], out: Console) -> None:
@@ -149,6 +154,11 @@ def _render_summary(summary: dict[str, Any], out: Console) -> None:
         table.add_row(str(count), str(grasps))
     out.print(table)
     hist = summary["epsilon_l1_histogram"]
+    if summary["with_quality"] < summary["grasps"]:
+        out.print(f"ε_L1 recorded for {summary['with_quality']} of {summary['grasps']} grasps "
+                  "(the rest have no quality in the file)", highlight=False, markup=False)
+    if not summary["with_quality"]:
+        return
     width = max(hist["counts"], default=0) or 1
     lines = []
     for lo, hi, count in zip(hist["edges"], [*hist["edges"][1:], None], hist["counts"],

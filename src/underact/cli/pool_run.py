@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 
 def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: float, rolls: int,
                  min_epsilon: float, unit: Unit, linf: bool, workers: int,
+                 mu: float | None = None,
                  cache_dir: Path | None,
                  command: str) -> int:
     """Generate and save a pool; print a per-object summary on stderr."""
@@ -38,7 +39,10 @@ def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: floa
     check_output_file(out, *(Path(n) for n in object_names), Path(hand))
     _builtin_beside(hand, out)  # refused now if it would overwrite another file, not after
     hand_model = _load_hand(hand)
-    objects = [get_object(name, unit=unit) for name in object_names]
+    from underact.model.household import builtin_names
+
+    objects = [get_object(name, unit="m" if name in builtin_names() else unit, mu=mu)
+               for name in object_names]
     settings = PoolSettings(spacing=spacing, rolls=rolls, min_epsilon=min_epsilon,
                             epsilon_linf=linf)
     executor = _executor(workers)

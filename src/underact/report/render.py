@@ -515,8 +515,9 @@ def _grasp_title(grasp: Grasp, result: EquilibriumResult | None,
         forces = f"contact forces, arrows {arrows.scale * 1e3:.3g} mm/N"
         if len(arrows.residual_tails):
             forces += "; residual force at the centre of mass in purple"
-    return (f"grasp {grasp.id}: {result.verdict.value}, |w| = {result.residual_norm:.3g} N\n"
-            f"{forces}")
+    residual = (f", |w| = {result.residual_norm:.3g} N" if np.isfinite(result.residual_norm)
+                else "")  # a slip has no balanced forces, hence no residual
+    return f"grasp {grasp.id}: {result.verdict.value}{residual}\n{forces}"
 
 
 def plot_closing_snapshots(hand: Hand, scene_parts: Sequence[CollisionPart],
