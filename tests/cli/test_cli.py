@@ -449,6 +449,18 @@ def test_hand_prints_the_joint_names(runner: CliRunner, files: tuple[Path, Path]
     assert "hand" in result.stdout  # the actuator
 
 
+def test_hand_shows_each_tendons_moment_arms_from_the_mjcf(runner: CliRunner,
+                                                           files: tuple[Path, Path]) -> None:
+    result = _run(runner, "hand", files[0])
+    assert result.exit_code == 0, result.stderr
+    rows = {line.split("│")[1].strip(): line.split("│")[2].strip()
+            for line in result.stdout.splitlines() if line.count("│") == 3}
+    for tendon in ET.fromstring(demo_hand_xml()).iter("fixed"):  # L = Σ c θ, so r = −c
+        expected = ", ".join(f"{j.attrib['joint']} {-float(j.attrib['coef']):.4g}"
+                             for j in tendon.iter("joint"))
+        assert rows[tendon.attrib["name"]] == expected
+
+
 def test_hand_missing_file(runner: CliRunner, tmp_path: Path) -> None:
     missing = tmp_path / "none.xml"
     _assert_clean_error(_run(runner, "hand", missing), str(missing))

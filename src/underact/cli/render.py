@@ -80,6 +80,7 @@ def render_hand(hand: Hand, console: Console) -> None:
         table.add_row(escape(name), kind, escape(f"[{lo:.4g}, {hi:.4g}] {length}"),
                       f"{k:.4g} {spring}", f"{rest:.4g} {length}")
     console.print(table)
+    _render_tendons(hand, console)
     ratio = hand.actuation.tendon_ratio
     actuators = Table(title="actuators → tendon tensions (δ = R a)", title_justify="left")
     actuators.add_column("actuator")
@@ -89,6 +90,27 @@ def render_hand(hand: Hand, console: Console) -> None:
                            if ratio[i, k] > 0)
         actuators.add_row(escape(name), escape(pulled))
     console.print(actuators)
+
+
+def _render_tendons(hand: Hand, console: Console) -> None:
+    """Each tendon's moment arms at the rest posture, r = −∂L/∂θ (> 0 flexes the joint)."""
+    if not hand.tendon_names:
+        return
+    from underact.model.pose import Pose
+
+    kinematics = hand.compute_kinematics(hand.spring_reference.copy(), base_pose=Pose.identity(),
+                                         contact_bodies=[], contact_points=np.zeros((0, 3)),
+                                         limit_tolerance=0.0)
+    arms = -kinematics.tendon_jacobian
+    tendons = Table(title="tendons: moment arms at rest, r = −∂L/∂θ [m | 1]",
+                    title_justify="left")
+    tendons.add_column("tendon")
+    tendons.add_column("joint: moment arm")
+    for i, name in enumerate(hand.tendon_names):
+        cells = ", ".join(f"{joint} {arms[i, j]:.4g}" for j, joint in enumerate(hand.joint_names)
+                          if abs(arms[i, j]) > 1e-12)
+        tendons.add_row(escape(name), escape(cells or "(no joint)"))
+    console.print(tendons)
 
 
 @contextmanager
