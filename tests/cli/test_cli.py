@@ -152,6 +152,22 @@ def test_a_grasp_of_another_hand_names_the_file_grasp_and_field(runner: CliRunne
                 "'left_3' is not a body of") in result.stderr, result.stderr
 
 
+def test_a_joint_value_outside_its_range_is_warned_about(runner: CliRunner,
+                                                         tmp_path: Path) -> None:
+    assert runner.invoke(app, ["demo", "--out", str(tmp_path)]).exit_code == 0
+    grasps = tmp_path / "grasps.json"
+    document = json.loads(grasps.read_text())
+    document["grasps"][0]["joints"]["left_j2"] = 5.0
+    grasps.write_text(json.dumps(document))
+    result = runner.invoke(app, ["analyze", str(tmp_path / "planar_gripper.xml"), str(grasps),
+                                 "-t", "hand=20"])
+    assert result.exit_code == 0, result.output
+    hand = underact.Hand.from_file(tmp_path / "planar_gripper.xml")
+    low, high = hand.joint_ranges[hand.joint_names.index("left_j2")]
+    assert ("1 joint value(s) outside the joint's range" in result.stderr
+            and f"left_j2 = 5 outside [{low:.4g}, {high:.4g}]" in result.stderr), result.stderr
+
+
 def test_demo_json_has_the_documented_shape(runner: CliRunner, tmp_path: Path) -> None:
     document = _json(_run(runner, "demo", "--out", tmp_path, "--json"))
     _, grasps = underact.load_demo()

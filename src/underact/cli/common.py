@@ -93,7 +93,8 @@ def warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path,
         Console(stderr=True).print(
             f"[yellow]warning:[/] {escape(str(grasps_file))} records hand sha256 "
             f"{recorded[:12]}…, but {escape(str(hand_file))} has {actual[:12]}…: "
-            "the grasps were made for another version of the hand", highlight=False)
+            "the grasps were made for another version of the hand", highlight=False,
+            soft_wrap=True)
 
 
 def check_grasps_fit(hand: Any, grasps: Any, source: Path, *, only: str | None = None) -> None:
@@ -123,6 +124,31 @@ def check_grasps_fit(hand: Any, grasps: Any, source: Path, *, only: str | None =
                 raise InputError(f"{where}: contacts[{number}].body {contact.body!r} is not a "
                                  f"body of {hand.source}; bodies: "
                                  f"{format_choices(hand.body_names)}")
+    _warn_outside_ranges(hand, grasps, source, only)
+
+
+_RANGE_SLACK = 1e-6  # [rad | m]: a joint value this far past a limit is on it
+
+
+def _warn_outside_ranges(hand: Any, grasps: Any, source: Path, only: str | None) -> None:
+    """One warning line for the grasps that put a joint outside its range (the hand cannot)."""
+    import numpy as np
+
+    low, high = hand.joint_ranges[:, 0], hand.joint_ranges[:, 1]
+    found = []
+    for index, grasp in enumerate(grasps):
+        if only is not None and grasp.id != only:
+            continue
+        q = hand.joint_vector(grasp.joint_values)
+        for j in np.flatnonzero((q < low - _RANGE_SLACK) | (q > high + _RANGE_SLACK)):
+            found.append(f"grasps[{index}] ({grasp.id!r}) {hand.joint_names[j]} = {q[j]:.4g} "
+                         f"outside [{low[j]:.4g}, {high[j]:.4g}]")
+    if found:
+        Console(stderr=True).print(
+            f"[yellow]warning:[/] {escape(str(source))}: {len(found)} joint value(s) outside "
+            f"the joint's range, a posture the hand cannot take: "
+            f"{escape('; '.join(found[:3]))}{'; …' if len(found) > 3 else ''}",
+            highlight=False, soft_wrap=True)
 
 
 def make_folder(folder: Path) -> None:
