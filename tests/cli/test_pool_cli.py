@@ -214,3 +214,17 @@ def test_stats_lists_an_object_that_kept_no_grasp(runner: CliRunner, tmp_path: P
     summary = json.loads(result.stdout)
     assert summary["per_object"] == {"can": len(document["grasps"]), "can_too": 0}
     assert summary["with_quality"] == len(document["grasps"])
+
+
+@pytest.mark.filterwarnings("default::underact.warnings.MeshWarning")  # as a user sees it
+def test_a_mesh_in_the_wrong_unit_is_refused_before_millions_of_approaches(
+        runner: CliRunner, tmp_path: Path) -> None:
+    mesh = tmp_path / "part.stl"
+    trimesh.creation.capsule(height=40.0, radius=15.0).export(mesh)  # [mm]
+    result = runner.invoke(app, ["pool", "generate", "--hand", "two-finger", "--objects",
+                                 str(mesh), "--out", str(tmp_path / "pool.json")])
+    assert result.exit_code == 1, result.output
+    assert "'part'" in result.stderr and "--unit mm" in result.stderr
+    count = int(result.stderr.split("would take ")[1].split()[0])
+    assert count > 200_000
+    assert not (tmp_path / "pool.json").exists()

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from underact.analysis.approach import Approach, sample_approaches
+from underact.analysis.approach import Approach, approach_count, sample_approaches
 from underact.analysis.autograsp import (
     ClosingSettings,
     approach_until_contact,
@@ -42,7 +42,10 @@ from underact.model.scene import Scene
 if TYPE_CHECKING:
     from underact.model.objects import MeshObject
 
-__all__ = ["PoolResult", "PoolSettings", "PoolStats", "generate_pool"]
+__all__ = ["MAX_APPROACHES_PER_OBJECT", "PoolResult", "PoolSettings", "PoolStats",
+           "generate_pool"]
+
+MAX_APPROACHES_PER_OBJECT = 200_000  # hours of generation; the built-ins take hundreds
 
 _CLEARANCE = 0.01  # [m] start this far beyond the hand's reach from the face
 
@@ -175,12 +178,21 @@ def generate_pool(hand: Hand, objects: Sequence[MeshObject], *,
     Raises
     ------
     InputError
-        Duplicate object names or bad settings.
+        Duplicate object names, bad settings, or more than
+        :data:`MAX_APPROACHES_PER_OBJECT` approaches on an object.
     """
     settings = settings or PoolSettings()
     names = [obj.name for obj in objects]
     if len(set(names)) != len(names):
         raise InputError(f"object names must be unique, got {names}")
+    for obj in objects:  # a mesh read in the wrong unit asks for millions: refuse it up front
+        count = approach_count(obj.bounds, spacing=settings.spacing, rolls=settings.rolls)
+        if count > MAX_APPROACHES_PER_OBJECT:
+            extent = float(np.max(obj.bounds[1] - obj.bounds[0]))
+            raise InputError(f"object {obj.name!r} ({extent:.3g} m across) would take {count} "
+                             f"approaches at spacing {settings.spacing:g} m, more than "
+                             f"{MAX_APPROACHES_PER_OBJECT}: is its unit right (--unit mm for a "
+                             "millimetre mesh)? else use a coarser spacing")
     start = time.perf_counter()
     annotations = HandAnnotations.of(hand)
     tasks = list(_tasks(hand, objects, annotations, settings, cache_dir))
