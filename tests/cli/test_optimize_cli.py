@@ -117,6 +117,10 @@ def test_optimize_any_hand_with_a_design_file(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     summary = json.loads((out / "design.json").read_text())
     assert 0.004 - 1e-9 <= summary["parameters_SI"]["arm1"] <= 0.012 + 1e-9
+    wrote = next(x for x in result.stderr.splitlines() if x.startswith("wrote "))
+    assert wrote == f"wrote {out}/: " + ", ".join(sorted(p.name for p in out.iterdir()))
+    assert {"design.json", "fig6.png", "two_finger_optimised.xml", "unbalanced.csv"} <= {
+        p.name for p in out.iterdir()}
     optimised = Hand.from_file(out / "two_finger_optimised.xml")
     assert optimised.joint_names == Hand.from_file(hand).joint_names
     missing = runner.invoke(app, ["optimize", str(hand), "--out", str(out)])

@@ -33,6 +33,7 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
     from underact.model.builtin_hands import load_hand
 
     _run_folder(out, "table1.md", "the paper's gripper study")
+    since = time.time()
     err = Console(stderr=True)
     hand = load_hand("paper-gripper")
     grasps, recorded = _pool_grasps(pool, out, spacing, workers, err)
@@ -52,9 +53,16 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
     _write_outputs(out, study)
     write_text_atomic(out / "solver.log", "\n".join(log_lines) + "\n")
     _print_table(study)
-    err.print(f"wrote {out}/table1.md, table1.csv, unbalanced.csv, fig6.png, gripper_*.xml, "
-              "solver.log", highlight=False, markup=False)
+    _wrote(out, since)
     return 0
+
+
+def _wrote(out: Path, since: float) -> None:
+    """The closing line: the files of OUT this run wrote (modified since ``since``)."""
+    names = sorted(p.name for p in out.iterdir()
+                   if p.is_file() and not p.name.startswith(".") and p.stat().st_mtime >= since - 1)
+    Console(stderr=True).print(f"wrote {out}/: {', '.join(names)}", highlight=False,
+                               markup=False, soft_wrap=True)
 
 
 def _run_folder(out: Path, marker: str, what: str) -> None:
@@ -128,7 +136,13 @@ def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
     records |= {t.id: GraspRecord(quality=result.records[g.id].quality, transpose_of=g.id)
                 for g, t in zip(result.grasps, images, strict=True)}
     grasps = [*result.grasps, *images]
-    save_grasps(out / "pool.json", grasps, objects=result.objects, records=records,
+    from underact.model.builtin_hands import builtin_hand_xml
+    from underact.model.grasp_file import sha256_file
+
+    hand_file = out / "paper-gripper.xml"  # the pool names its hand, as 'pool generate' does
+    write_text_atomic(hand_file, builtin_hand_xml("paper-gripper"))
+    save_grasps(out / "pool.json", grasps, hand_path=hand_file.name,
+                hand_sha256=sha256_file(hand_file), objects=result.objects, records=records,
                 provenance={"command": "underact optimize gripper",
                             "parameters": settings.to_dict(), "seed": None})
     err.print(f"pool: {len(result.grasps)} force-closure grasps + {len(images)} transposes "
@@ -211,6 +225,7 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     warn_if_other_hand(grasp_set.hand_sha256, hand_file, pool)
     _check_pool_hand(pool, hand, grasps, None)
     _run_folder(out, "design.json", f"an optimisation of {hand_file}")
+    since = time.time()
     blocks = design_blocks(hand, grasps, space)
     result = solve_global_design(blocks, design_bounds(space), tendon_force=space.tendon_force)
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
@@ -234,6 +249,7 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
         table.add_row(parameter.name, parameter.kind, f"{values[parameter.name]:.6g}",
                       f"[{parameter.low:g}, {parameter.high:g}]")
     console().print(table)
-    Console(stderr=True).print(f"{result.status} in {result.solve_time_s:.2f} s; wrote {out}",
+    Console(stderr=True).print(f"{result.status} in {result.solve_time_s:.2f} s",
                                highlight=False, markup=False)
+    _wrote(out, since)
     return 0
