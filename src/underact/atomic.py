@@ -12,6 +12,7 @@ from underact.exceptions import InputError
 
 __all__ = ["sibling_temp_file", "write_json_atomic", "write_text_atomic"]
 
+
 def _file_mode() -> int:
     """The mode ``open()`` gives a new file now: 0o666 less the process's umask."""
     return 0o666 & ~_umask()
