@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from underact.cli.main import app
 from underact.model.hand import Hand
+from underact.model.pose import Pose
 
 FILES = ("table1.md", "table1.csv", "unbalanced.csv", "fig6.png", "solver.log", "summary.json",
          "gripper_ad-hoc.xml", "gripper_opt1.xml", "gripper_opt2.xml")
@@ -117,6 +118,11 @@ def test_optimize_any_hand_with_a_design_file(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     summary = json.loads((out / "design.json").read_text())
     assert 0.004 - 1e-9 <= summary["parameters_SI"]["arm1"] <= 0.012 + 1e-9
+    baseline = summary["input_design"]  # no design beats the optimum within the same bounds
+    assert baseline["objective_N2m2"] >= summary["objective_N2m2"] * (1 - 1e-6) - 1e-12
+    with (out / "unbalanced.csv").open() as handle:
+        header = handle.readline().strip().split(",")
+    assert header == ["grasp", "input design [N·mm]", "optimised [N·mm]"]
     wrote = next(x for x in result.stderr.splitlines() if x.startswith("wrote "))
     assert wrote == f"wrote {out}/: " + ", ".join(sorted(p.name for p in out.iterdir()))
     assert {"design.json", "fig6.png", "two_finger_optimised.xml", "unbalanced.csv"} <= {
@@ -171,3 +177,33 @@ def test_optimize_refuses_what_it_would_ignore_overwrite_or_misread(
         result = runner.invoke(app, ["optimize", *map(str, args), "--out",
                                      str(tmp_path / f"w{len(args)}")])
         assert "another version of the hand" in result.stderr, (args, result.output)
+
+
+def test_a_design_box_of_one_point_optimises_to_the_input_design(tmp_path: Path) -> None:
+    """Bounds min = max = the MJCF's own moment arm: the optimum is the input design."""
+    from underact.model.builtin_hands import two_finger_xml
+
+    runner = CliRunner()
+    hand = tmp_path / "two_finger.xml"
+    hand.write_text(two_finger_xml())
+    model = Hand.from_file(hand)
+    rest = model.compute_kinematics(np.zeros(len(model.joint_names)), base_pose=Pose.identity(),
+                                    contact_bodies=[], contact_points=np.zeros((0, 3)),
+                                    limit_tolerance=0.0)
+    arm = -float(rest.tendon_jacobian[model.tendon_names.index("left_flexor"),
+                                      model.joint_names.index("left_j1")])
+    design = tmp_path / "design.toml"
+    design.write_text('[[parameter]]\nname = "arm1"\nkind = "moment_arm"\n'
+                      'entries = [["left_flexor", "left_j1"], ["right_flexor", "right_j1"]]\n'
+                      f"min = {arm!r}\nmax = {arm!r}\n")
+    pool = tmp_path / "pool.json"
+    assert runner.invoke(app, ["pool", "generate", "--hand", str(hand), "--objects", "can",
+                               "--no-linf", "--out", str(pool)]).exit_code == 0
+    out = tmp_path / "run"
+    result = runner.invoke(app, ["optimize", str(hand), "--pool", str(pool), "--design",
+                                 str(design), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "design.json").read_text())
+    assert summary["input_design"]["parameters_SI"] == {"arm1": pytest.approx(arm)}
+    assert summary["input_design"]["objective_N2m2"] == pytest.approx(
+        summary["objective_N2m2"], rel=1e-6, abs=1e-12)

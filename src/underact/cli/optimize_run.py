@@ -17,7 +17,8 @@ from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.common import check_grasps_fit, console, make_folder, warn_if_other_hand
-from underact.design.global_qp import GlobalDesignResult
+from underact.design.design_file import DesignSpace
+from underact.design.global_qp import DesignBounds, GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow
 from underact.exceptions import InputError
 from underact.model.grasp import Grasp
@@ -55,6 +56,14 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
     _print_table(study)
     _wrote(out, since)
     return 0
+
+
+def _fixed_bounds(space: DesignSpace, values: Sequence[float]) -> DesignBounds:
+    """Bounds that fix every parameter at ``values`` (file order): the QP then only evaluates."""
+    by_name = {p.name: float(v) for p, v in zip(space.parameters, values, strict=True)}
+    arms = np.array([by_name[p.name] for p in space.of_kind("moment_arm")])
+    springs = np.array([by_name[p.name] for p in space.of_kind("stiffness")])
+    return DesignBounds(p_min=arms, p_max=arms.copy(), k_min=springs, k_max=springs.copy())
 
 
 def _wrote(out: Path, since: float) -> None:
@@ -208,7 +217,12 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     """Global QP of any fixed-tendon hand over a pool, with a design file."""
     from underact.design.design_file import load_design
     from underact.design.global_qp import solve_global_design
-    from underact.design.linear_design import design_blocks, design_bounds, export_design
+    from underact.design.linear_design import (
+        design_blocks,
+        design_bounds,
+        design_values,
+        export_design,
+    )
     from underact.model.grasp_file import load_grasps
     from underact.model.hand import Hand
     from underact.report.figures import plot_unbalanced_torques
@@ -228,20 +242,29 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     since = time.time()
     blocks = design_blocks(hand, grasps, space)
     result = solve_global_design(blocks, design_bounds(space), tendon_force=space.tendon_force)
+    given = design_values(hand, space)  # the MJCF's own design (clipped to the bounds)
+    baseline = solve_global_design(blocks, _fixed_bounds(space, given),
+                                   tendon_force=space.tendon_force)
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
     values = {p.name: float(v) for p, v in zip(arms, result.p, strict=True)}
     values |= {p.name: float(v) for p, v in zip(springs, result.k, strict=True)}
     write_json_atomic(out / "design.json", {
         "parameters_SI": values, "objective_N2m2": result.objective, "status": result.status,
         "solve_time_s": result.solve_time_s, "grasps": len(grasps),
-        "median_unbalanced_N_mm": 1e3 * _median(result.unbalanced_torque)})
+        "median_unbalanced_N_mm": 1e3 * _median(result.unbalanced_torque),
+        "input_design": {"parameters_SI": {p.name: v for p, v in zip(space.parameters, given,
+                                                                      strict=True)},
+                         "objective_N2m2": baseline.objective,
+                         "median_unbalanced_N_mm": 1e3 * _median(baseline.unbalanced_torque)}})
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["grasp", "optimised [N·mm]"])
-    for grasp_id, value in zip(result.grasp_ids, result.unbalanced_torque, strict=True):
-        writer.writerow([grasp_id, f"{1e3 * value:.6g}"])
+    writer.writerow(["grasp", "input design [N·mm]", "optimised [N·mm]"])
+    for grasp_id, before, after in zip(result.grasp_ids, baseline.unbalanced_torque,
+                                       result.unbalanced_torque, strict=True):
+        writer.writerow([grasp_id, f"{1e3 * before:.6g}", f"{1e3 * after:.6g}"])
     write_text_atomic(out / "unbalanced.csv", buffer.getvalue())
-    plot_unbalanced_torques({"optimised": 1e3 * result.unbalanced_torque}, out / "fig6.png")
+    plot_unbalanced_torques({"input design": 1e3 * baseline.unbalanced_torque,
+                             "optimised": 1e3 * result.unbalanced_torque}, out / "fig6.png")
     write_text_atomic(out / f"{hand_file.stem}_optimised.xml",
                       export_design(hand_file, space, result.p, result.k))
     table = Table("parameter", "kind", "value (SI)", "bounds")
