@@ -51,6 +51,10 @@ def _check_run(out: Path, grasps: int) -> None:
     assert 3.0 - 1e-6 <= opt2["r"] <= 10.0 + 1e-6
     unbalanced = list(csv.reader((out / "unbalanced.csv").open()))
     assert len(unbalanced) == grasps + 1
+    for column, row in enumerate(rows, start=1):  # the table's median, from the per-grasp file
+        per_grasp = [float(line[column]) for line in unbalanced[1:]]
+        assert float(row["median_unbalanced_N_mm"]) == pytest.approx(np.median(per_grasp),
+                                                                      rel=1e-5, abs=1e-4)
     assert _png_size(out / "fig6.png") == (960, 540)
     log = [json.loads(line) for line in (out / "solver.log").read_text().splitlines()]
     assert len(log) == 5 and all(entry["status"].startswith("solved") for entry in log)

@@ -166,10 +166,11 @@ def _write_outputs(out: Path, study: GripperStudy) -> None:
     rows = study.rows
     table = io.StringIO()
     writer = csv.writer(table, lineterminator="\n")
-    writer.writerow(["design", *_COLUMNS])
+    writer.writerow(["design", *_COLUMNS, "median_unbalanced_N_mm"])
     for row in rows:
         entry = row.table_entry()
-        writer.writerow([row.name, *(f"{entry[c]:.4f}" for c in _COLUMNS)])
+        writer.writerow([row.name, *(f"{entry[c]:.4f}" for c in _COLUMNS),
+                         f"{1e3 * _median(row.limit_torque):.4f}"])
     write_text_atomic(out / "table1.csv", table.getvalue())
     write_text_atomic(out / "table1.md", _markdown(rows))
     torques = io.StringIO()
