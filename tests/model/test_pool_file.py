@@ -87,6 +87,10 @@ BAD: list[tuple[str, Callable[[dict[str, Any]], None], tuple[str, ...]]] = [
     ("pool-field-in-v1", lambda d: d.update(version=1), ("objects",)),
     ("transpose-not-str", lambda d: d["grasps"][1].update(transpose_of=3),
      ("transpose_of", "str")),
+    ("transpose-of-a-missing-grasp", lambda d: d["grasps"][1].update(transpose_of="gone"),
+     ("grasps[1]", "transpose_of", "'gone'", "not another grasp")),
+    ("transpose-of-itself", lambda d: d["grasps"][1].update(transpose_of=d["grasps"][1]["id"]),
+     ("grasps[1]", "transpose_of", "not another grasp")),
 ]
 
 

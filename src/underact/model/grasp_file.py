@@ -187,6 +187,7 @@ def load_grasps(path: str | Path) -> GraspSet:
     grasps = tuple(grasp for grasp, _ in parsed)
     _check_unique_ids(grasps, where)
     _check_object_names(grasps, objects, where)
+    _check_transposes(parsed, where)
     hand = get_field(document, "hand", where, dict, {})
     _check(hand, "hand", where.at("hand"))
     hand_path = get_field(hand, "path", where.at("hand"), str, None)
@@ -203,6 +204,16 @@ def load_grasps(path: str | Path) -> GraspSet:
 
 def _parse_objects(raw: Mapping[str, Any], where: Where) -> dict[str, ObjectRef]:
     return {name: ObjectRef.from_dict(name, entry, where.at(name)) for name, entry in raw.items()}
+
+
+def _check_transposes(parsed: Sequence[tuple[Grasp, GraspRecord | None]], where: Where) -> None:
+    """A grasp's ``transpose_of`` must name another grasp of the file."""
+    ids = {grasp.id for grasp, _ in parsed}
+    for index, (grasp, record) in enumerate(parsed):
+        original = None if record is None else record.transpose_of
+        if original is not None and (original not in ids or original == grasp.id):
+            raise where.at(f"grasps[{index}] (id {grasp.id!r}).transpose_of").error(
+                f"names {original!r}, which is not another grasp of this file")
 
 
 def _check_object_names(grasps: Sequence[Grasp], objects: Mapping[str, ObjectRef],
