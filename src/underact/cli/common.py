@@ -9,7 +9,6 @@ from typing import Annotated, Any, TextIO
 
 import typer
 from rich.console import Console
-from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -55,100 +54,6 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
         _PYTHON_SHOW_WARNING(message, category, filename, lineno, file, line)
         return
     (file or sys.stderr).write(f"warning: {category.__name__}: {message}\n")
-
-
-def check_output_file(out: Path, *inputs: Path | None, option: str = "--out",
-                      suffix: str | None = None) -> None:
-    """Refuse, before any work, an output file that cannot or must not be written.
-
-    That is: one of the command's ``inputs`` (it would be overwritten), a folder, a file in a
-    folder that is missing or is a file, or (``suffix``, e.g. ``".png"``) another kind of file.
-    """
-    if suffix is not None and out.suffix.lower() != suffix:
-        raise InputError(f"{option} {out}: the file written is {suffix[1:].upper()}; give a name "
-                         f"ending in {suffix}")
-    for given in inputs:
-        if given is not None and given.exists() and out.exists() and out.samefile(given):
-            raise InputError(f"{option} {out} is the input {given}: writing it would destroy "
-                             "the input; choose another file")
-    if out.is_dir():
-        raise InputError(f"{option} {out}: is a folder; give a file name")
-    parent = out.parent
-    if parent.exists() and not parent.is_dir():
-        raise InputError(f"{option} {out}: {parent} is a file, not a folder")
-    if not parent.exists():
-        raise InputError(f"{option} {out}: the folder {parent} does not exist")
-
-
-def warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path, *,
-                       actual: str | None = None) -> None:
-    """A warning line when a grasp file records another hand than ``hand_file``.
-
-    ``actual``: the hand's sha256, where it is not ``hand_file``'s bytes (a built-in hand).
-    """
-    from underact.model.grasp_file import sha256_file
-
-    actual = actual or sha256_file(hand_file)
-    if recorded is not None and recorded != actual:
-        Console(stderr=True).print(
-            f"[yellow]warning:[/] {escape(str(grasps_file))} records hand sha256 "
-            f"{recorded[:12]}…, but {escape(str(hand_file))} has {actual[:12]}…: "
-            "the grasps were made for another version of the hand", highlight=False,
-            soft_wrap=True)
-
-
-def check_grasps_fit(hand: Any, grasps: Any, source: Path, *, only: str | None = None) -> None:
-    """Every grasp of ``source`` poses exactly ``hand``'s joints and touches its bodies.
-
-    ``only``: check the grasp of that id alone (its index in the file is still the one named).
-
-    Raises
-    ------
-    InputError
-        Naming the file, the grasp (index and id) and the field.
-    """
-    from underact.exceptions import format_choices
-
-    joints, bodies = set(hand.joint_names), set(hand.body_names)
-    for index, grasp in enumerate(grasps):
-        if only is not None and grasp.id != only:
-            continue
-        where = f"{source}: grasps[{index}] ({grasp.id!r})"
-        given = set(grasp.joint_values)
-        if given != joints:
-            raise InputError(f"{where}: joint_values name {sorted(given - joints) or 'no'} "
-                             f"unknown joints and miss {sorted(joints - given) or 'none'} of "
-                             f"{hand.source}'s; was it made for another hand?")
-        for number, contact in enumerate(grasp.contacts):
-            if contact.body not in bodies:
-                raise InputError(f"{where}: contacts[{number}].body {contact.body!r} is not a "
-                                 f"body of {hand.source}; bodies: "
-                                 f"{format_choices(hand.body_names)}")
-    _warn_outside_ranges(hand, grasps, source, only)
-
-
-_RANGE_SLACK = 1e-6  # [rad | m]: a joint value this far past a limit is on it
-
-
-def _warn_outside_ranges(hand: Any, grasps: Any, source: Path, only: str | None) -> None:
-    """One warning line for the grasps that put a joint outside its range (the hand cannot)."""
-    import numpy as np
-
-    low, high = hand.joint_ranges[:, 0], hand.joint_ranges[:, 1]
-    found = []
-    for index, grasp in enumerate(grasps):
-        if only is not None and grasp.id != only:
-            continue
-        q = hand.joint_vector(grasp.joint_values)
-        for j in np.flatnonzero((q < low - _RANGE_SLACK) | (q > high + _RANGE_SLACK)):
-            found.append(f"grasps[{index}] ({grasp.id!r}) {hand.joint_names[j]} = {q[j]:.4g} "
-                         f"outside [{low[j]:.4g}, {high[j]:.4g}]")
-    if found:
-        Console(stderr=True).print(
-            f"[yellow]warning:[/] {escape(str(source))}: {len(found)} joint value(s) outside "
-            f"the joint's range, a posture the hand cannot take: "
-            f"{escape('; '.join(found[:3]))}{'; …' if len(found) > 3 else ''}",
-            highlight=False, soft_wrap=True)
 
 
 def make_folder(folder: Path) -> None:

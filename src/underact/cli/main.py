@@ -16,17 +16,15 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from underact.cli.checks import check_grasps_fit, check_output_file, warn_if_other_hand
 from underact.cli.common import (
     EXIT_ERROR,
     EXIT_NOT_STABLE,
     STATE,
     HandArgument,
-    check_grasps_fit,
-    check_output_file,
     console,
     guard,
     make_folder,
-    warn_if_other_hand,
 )
 
 app = typer.Typer(

@@ -16,7 +16,8 @@ from rich.console import Console
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.common import check_grasps_fit, console, make_folder, warn_if_other_hand
+from underact.cli.checks import check_grasps_fit, warn_if_other_hand
+from underact.cli.common import console, make_folder
 from underact.design.design_file import DesignSpace
 from underact.design.global_qp import DesignBounds, GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow

@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from rich.console import Console
 
-from underact.cli.common import check_output_file, eta_progress, make_folder
+from underact.cli.checks import check_output_file
+from underact.cli.common import eta_progress, make_folder
 from underact.exceptions import InputError, ModelError
 from underact.model.hand import Hand
 

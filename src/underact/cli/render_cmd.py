@@ -14,14 +14,8 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from underact.cli.common import (
-    EXIT_ERROR,
-    HandArgument,
-    check_grasps_fit,
-    check_output_file,
-    guard,
-    warn_if_other_hand,
-)
+from underact.cli.checks import check_grasps_fit, check_output_file, warn_if_other_hand
+from underact.cli.common import EXIT_ERROR, HandArgument, guard
 from underact.exceptions import InputError
 
 if TYPE_CHECKING:

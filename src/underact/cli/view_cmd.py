@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.console import Console
 
-from underact.cli.common import check_grasps_fit, guard, warn_if_other_hand
+from underact.cli.checks import check_grasps_fit, warn_if_other_hand
+from underact.cli.common import guard
 from underact.cli.render_cmd import BoundsOption, TendonForce, TotalOption
 from underact.exceptions import InputError
 
