@@ -168,6 +168,22 @@ def test_a_joint_value_outside_its_range_is_warned_about(runner: CliRunner,
             and f"left_j2 = 5 outside [{low:.4g}, {high:.4g}]" in result.stderr), result.stderr
 
 
+def test_a_contact_point_off_its_link_is_warned_about(runner: CliRunner,
+                                                      tmp_path: Path) -> None:
+    assert runner.invoke(app, ["demo", "--out", str(tmp_path)]).exit_code == 0
+    grasps, hand_file = tmp_path / "grasps.json", tmp_path / "planar_gripper.xml"
+    clean = runner.invoke(app, ["analyze", str(hand_file), str(grasps), "-t", "hand=20"])
+    assert clean.exit_code == 0 and "not on their link" not in clean.stderr, clean.stderr
+    document = json.loads(grasps.read_text())
+    document["grasps"][0]["contacts"][0]["point"] = [5.0, 5.0, 5.0]
+    grasps.write_text(json.dumps(document))
+    result = runner.invoke(app, ["analyze", str(hand_file), str(grasps), "-t", "hand=20"])
+    assert result.exit_code == 0, result.output
+    assert "1 contact point(s) are not on their link" in result.stderr, result.stderr
+    off = int(result.stderr.split("contacts[0] ")[1].split(" mm")[0])
+    assert off > 8000  # (5, 5, 5) m is 8.7 m from the origin, the hand within 0.2 m of it
+
+
 def test_demo_json_has_the_documented_shape(runner: CliRunner, tmp_path: Path) -> None:
     document = _json(_run(runner, "demo", "--out", tmp_path, "--json"))
     _, grasps = underact.load_demo()

@@ -144,3 +144,19 @@ def test_a_negative_joint_stiffness_is_refused(tmp_path: Path) -> None:
                     encoding="utf-8")
     with pytest.raises(ModelError, match=r"finger\.xml: joint stiffness must be ≥ 0.*\['j2'\]"):
         Hand.from_file(path)
+
+
+def test_contact_clearance_is_the_distance_past_the_links_bounding_sphere(tmp_path: Path) -> None:
+    path = tmp_path / "finger.urdf"
+    path.write_text(_finger_urdf(), encoding="utf-8")
+    hand = Hand.from_file(path)
+    q = np.array([0.7, 0.4])
+    o2 = np.array([0.0, 0.0, BASE_HEIGHT]) + _rotation_x(q[0]) @ [0.0, 0.0, PROXIMAL]
+    centre = o2 + _rotation_x(q[0] + q[1]) @ [0.0, 0.0, DISTAL / 2]  # the distal cylinder's
+    radius = np.hypot(0.008, DISTAL / 2)  # its bounding sphere: radius and half-length
+    on_surface = centre + _rotation_x(q[0] + q[1]) @ [0.0, 0.008, 0.0]
+    away = centre + np.array([0.1, 0.0, 0.0])  # along the joint axis, beyond the proximal link
+    clearances = hand.contact_clearances(q, base_pose=Pose.identity(),
+                                         contact_bodies=["distal", "distal"],
+                                         contact_points=np.array([on_surface, away]))
+    np.testing.assert_allclose(clearances, [0.0, 0.1 - radius], atol=1e-12)

@@ -81,6 +81,7 @@ def check_grasps_fit(hand: Any, grasps: Any, source: Path, *, only: str | None =
                                  f"body of {hand.source}; bodies: "
                                  f"{format_choices(hand.body_names)}")
     _warn_outside_ranges(hand, grasps, source, only)
+    _warn_off_the_hand(hand, grasps, source, only)
 
 
 _RANGE_SLACK = 1e-6  # [rad | m]: a joint value this far past a limit is on it
@@ -103,5 +104,31 @@ def _warn_outside_ranges(hand: Any, grasps: Any, source: Path, only: str | None)
         Console(stderr=True).print(
             f"[yellow]warning:[/] {escape(str(source))}: {len(found)} joint value(s) outside "
             f"the joint's range, a posture the hand cannot take: "
+            f"{escape('; '.join(found[:3]))}{'; …' if len(found) > 3 else ''}",
+            highlight=False, soft_wrap=True)
+
+
+_OFF_BODY = 0.01  # [m]: a contact point this far outside its link's bounding spheres
+
+
+def _warn_off_the_hand(hand: Any, grasps: Any, source: Path, only: str | None) -> None:
+    """One warning line for contact points that are not on their link at the grasp's posture."""
+    import numpy as np
+
+    found = []
+    for index, grasp in enumerate(grasps):
+        if (only is not None and grasp.id != only) or not grasp.contacts:
+            continue
+        clearance = hand.contact_clearances(
+            hand.joint_vector(grasp.joint_values), base_pose=grasp.base_pose,
+            contact_bodies=[c.body for c in grasp.contacts],
+            contact_points=np.array([c.point for c in grasp.contacts]))
+        for number in np.flatnonzero(clearance > _OFF_BODY):
+            found.append(f"grasps[{index}] ({grasp.id!r}) contacts[{number}] "
+                         f"{1e3 * clearance[number]:.0f} mm off {grasp.contacts[number].body!r}")
+    if found:
+        Console(stderr=True).print(
+            f"[yellow]warning:[/] {escape(str(source))}: {len(found)} contact point(s) are not "
+            f"on their link at the grasp's posture (the analysis would use them as given): "
             f"{escape('; '.join(found[:3]))}{'; …' if len(found) > 3 else ''}",
             highlight=False, soft_wrap=True)

@@ -598,6 +598,32 @@ class Hand:
             at_lower_limit=q <= self._ranges[:, 0] + limit_tolerance,
             at_upper_limit=q >= self._ranges[:, 1] - limit_tolerance)
 
+    def contact_clearances(self, joint_values: FloatArray, *, base_pose: Pose,
+                           contact_bodies: Sequence[str], contact_points: FloatArray,
+                           ) -> FloatArray:
+        """(k,) [m]: how far each contact point lies outside its body, at least.
+
+        The distance from the point (world frame) to the nearest bounding sphere of the body's
+        geoms (MuJoCo's ``geom_rbound``), 0 inside one: a lower bound of its distance to the
+        body, so a point on the body's surface gives 0 and a positive value means the point is
+        not on the body at this posture. NaN for a body without geoms.
+        """
+        model, data, views = self._model, self._data, self._views
+        views.body_pos[self._base_id] = base_pose.position
+        views.body_quat[self._base_id] = base_pose.quaternion
+        views.qpos[:] = np.asarray(joint_values, dtype=float)
+        mujoco.mj_kinematics(model, data)
+        points = np.asarray(contact_points, dtype=float).reshape(-1, 3)
+        geom_body = np.asarray(model.geom_bodyid)
+        clearances = np.full(len(contact_bodies), np.nan)
+        for k, name in enumerate(contact_bodies):
+            geoms = np.flatnonzero(geom_body == self.body_id(name))
+            if geoms.size:
+                gaps = (np.linalg.norm(data.geom_xpos[geoms] - points[k], axis=1)
+                        - model.geom_rbound[geoms])
+                clearances[k] = max(float(gaps.min()), 0.0)
+        return clearances
+
     def _dense_tendon_jacobians(self, values: FloatArray) -> FloatArray:
         """(B, n_tendon, nv) from B copies (B, size) of MuJoCo's ``ten_J`` storage."""
         model = self._model
