@@ -19,8 +19,9 @@ EPILOG = (
     "optimised), the optimised hands as MJCF, pool.json and solver.log to OUT. "
     "TARGET HAND.xml: needs --pool and --design DESIGN.toml (fixed-tendon moment arms and joint "
     "stiffnesses with bounds and equalities, see underact.design.design_file); writes "
-    "design.json, unbalanced.csv and fig6.png (the MJCF's own design, clipped to the bounds, "
-    "against the optimised one) and the optimised MJCF. "
+    "design.json, unbalanced.csv and fig6.png (the MJCF's own design, clipped to the bounds "
+    "and evaluated as it is, without the file's equalities, against the optimised one) and the "
+    "optimised MJCF. "
     "Examples: underact optimize gripper --out runs/gripper;  underact optimize hand.xml "
     "--pool pool.json --design design.toml --out runs/x"
 )
