@@ -345,3 +345,38 @@ def test_sigkill_between_writes_keeps_every_committed_chunk(tmp_path: Path) -> N
         assert rows == [(k, g, k + g / 1024, f"{k}-{g}" * 8)
                         for k in range(n_chunks) for g in range(chunk)]  # a prefix, intact
         committed = n_chunks - 1
+
+
+def test_a_second_writer_is_refused_while_a_run_holds_the_store(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    path = tmp_path / "sweep.sqlite"
+    with _open(path):
+        with pytest.raises(InputError, match="another underact run is writing this store"):
+            _open(path, resume=True)
+        # another process too (flock is per open file, so this is the case that matters)
+        code = ("import sys; from pathlib import Path; from underact.design.store import "
+                "SweepStore, inputs_hash\n"
+                f"inputs = {INPUTS!r}\n"
+                "try:\n"
+                f"    SweepStore.open(Path({str(path)!r}), run_hash=inputs_hash(inputs), "
+                "inputs=inputs, columns=(), resume=True)\n"
+                "except Exception as err:\n"
+                "    print(err); sys.exit(3)\n")
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=60)
+        assert done.returncode == 3 and "another underact run" in done.stdout, done
+    with _open(path, resume=True):  # released with the store
+        pass
+
+
+def test_the_stub_of_a_run_killed_before_its_first_row_is_replaced(tmp_path: Path) -> None:
+    path = tmp_path / "sweep.sqlite"
+    _open(path).close()  # created, then the run died (SIGKILL: no cleanup) with no row
+    other = {**INPUTS, "grid": {"n": 4}}
+    with _open(path, inputs=other) as store:  # no --resume needed, other inputs are fine
+        assert store.inputs == other and store.count() == 0
+        store.write([(0, 0, 0.1, 3, "ok")])
+    with pytest.raises(InputError, match="already exists"):  # with a row it is kept
+        _open(path, inputs=INPUTS)

@@ -20,6 +20,7 @@ from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.common import console, eta_progress, make_folder
+from underact.design.store import lock_file
 from underact.design.sweep import (
     DESIGNS_PER_TASK,
     GridAxis,
@@ -161,7 +162,9 @@ def _run_folder(out: Path, kind: str) -> None:
     """Create OUT, refusing a file or a folder of other files (they would be overwritten)."""
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: --out must be a folder for the {kind}'s outputs; this is a file")
-    if out.is_dir() and not (out / "results.sqlite").exists() and any(out.iterdir()):
+    lock = lock_file(out / "results.sqlite").name
+    if out.is_dir() and not (out / "results.sqlite").exists() and any(
+            p.name != lock for p in out.iterdir()):
         raise InputError(f"{out}: this folder holds other files and no results.sqlite, so it is "
                          f"not a {kind} run: the {kind}'s outputs would overwrite them; choose "
                          "a new or empty --out")

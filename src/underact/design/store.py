@@ -43,7 +43,7 @@ from underact.exceptions import InputError, MissingDependency
 from underact.typed import BoolArray
 
 __all__ = ["FORMAT_VERSION", "Column", "ColumnKind", "SweepStore", "canonical_json",
-           "inputs_hash"]
+           "inputs_hash", "lock_file"]
 
 FORMAT_VERSION = 1
 """Version of the store layout written by this module; another version is refused."""
@@ -127,14 +127,15 @@ class SweepStore:
     corrected, can run again without --resume.
     """
 
-    __slots__ = ("_conn", "_created", "_insert", "_read_only", "columns", "inputs", "path",
-                 "run_hash")
+    __slots__ = ("_conn", "_created", "_insert", "_lock", "_read_only", "columns", "inputs",
+                 "path", "run_hash")
 
     def __init__(self, conn: sqlite3.Connection, *, path: Path, run_hash: str,
                  inputs: dict[str, Any], columns: tuple[Column, ...], read_only: bool) -> None:
         self._conn = conn
         self._read_only = read_only
         self._created = False  # by this open(): removed again if the run dies with no row
+        self._lock: int | None = None  # the writer's lock file descriptor (open())
         self.path = path
         """The store file."""
         self.run_hash = run_hash
@@ -182,14 +183,22 @@ class SweepStore:
         columns = tuple(columns)
         _check_columns(columns)
         inputs_text = canonical_json(dict(inputs))
-        created = not path.exists()
-        if not created and not resume:
-            raise InputError(f"{path}: a sweep store already exists here; pass --resume to "
-                             "continue it, or choose another --out")
-        if created:
-            _create(path, run_hash=run_hash, inputs_text=inputs_text, columns=columns)
-        store = cls._attach(path, read_only=False)
-        store._created = created
+        lock = _writer_lock(path)
+        try:
+            created = not path.exists()
+            if not created and not resume:
+                if _stored_rows(path) != 0:
+                    raise InputError(f"{path}: a sweep store already exists here; pass --resume "
+                                     "to continue it, or choose another --out")
+                _remove_store(path)  # the stub of a run killed before its first row
+                created = True
+            if created:
+                _create(path, run_hash=run_hash, inputs_text=inputs_text, columns=columns)
+            store = cls._attach(path, read_only=False)
+        except BaseException:
+            _unlock(path, lock)
+            raise
+        store._created, store._lock = created, lock
         try:
             _check_same_run(store, path, columns=columns, run_hash=run_hash,
                             inputs_text=inputs_text)
@@ -242,8 +251,10 @@ class SweepStore:
     # ---- context manager -----------------------------------------------------------------
 
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Close the connection and release the writer's lock (idempotent)."""
         self._conn.close()
+        _unlock(self.path, self._lock)
+        self._lock = None
 
     def __enter__(self) -> SweepStore:
         return self
@@ -253,8 +264,7 @@ class SweepStore:
         empty = exc_type is not None and self._created and self._is_empty()
         self.close()
         if empty:
-            for suffix in ("", "-wal", "-shm"):
-                Path(f"{self.path}{suffix}").unlink(missing_ok=True)
+            _remove_store(self.path)
 
     def _is_empty(self) -> bool:
         try:
@@ -462,6 +472,63 @@ def _connect(path: Path, *, read_only: bool) -> sqlite3.Connection:
     except sqlite3.Error as err:
         raise InputError(f"{path}: cannot open as a sweep store: {err}") from err
     return conn
+
+
+def lock_file(path: Path) -> Path:
+    """The lock file a run holds while it writes the store at ``path`` (hidden, beside it)."""
+    return path.with_name(f".{path.name}.lock")
+
+
+def _writer_lock(path: Path) -> int | None:
+    """Hold an exclusive lock on :func:`lock_file` for as long as a run writes the store.
+
+    Returns the descriptor (None where the platform has no ``flock``). A second run on the same
+    store is refused rather than left to compute the same rows (or to replace a store a run has
+    just created).
+
+    Raises
+    ------
+    InputError
+        Another process holds the lock, or the folder is not writable.
+    """
+    try:
+        import fcntl
+    except ImportError:  # no flock (Windows): runs are not guarded against each other
+        return None
+    try:
+        fd = os.open(lock_file(path), os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as err:
+        raise InputError(f"{path}: cannot create a sweep store here: "
+                         f"{err.strerror or err}") from err
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise InputError(f"{path}: another underact run is writing this store now; let it "
+                         "finish (or stop it), or choose another --out") from None
+    return fd
+
+
+def _unlock(path: Path, lock: int | None) -> None:
+    """Release the writer's lock; its file goes with it, so a run leaves none behind."""
+    if lock is not None:
+        lock_file(path).unlink(missing_ok=True)
+        os.close(lock)  # closing the descriptor releases its flock
+
+
+def _stored_rows(path: Path) -> int | None:
+    """Rows in the store at ``path``; None where it is not a readable store."""
+    try:
+        with SweepStore.open_read_only(path) as store:
+            return store.count()
+    except (InputError, sqlite3.Error):
+        return None
+
+
+def _remove_store(path: Path) -> None:
+    """Delete a store's files (its lock file goes when its writer closes it)."""
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{path}{suffix}").unlink(missing_ok=True)
 
 
 def _create(path: Path, *, run_hash: str, inputs_text: str, columns: tuple[Column, ...]) -> None:
