@@ -502,10 +502,14 @@ def _writer_lock(path: Path) -> int | None:
                          f"{err.strerror or err}") from err
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
+    except BlockingIOError:
         os.close(fd)
         raise InputError(f"{path}: another underact run is writing this store now; let it "
                          "finish (or stop it), or choose another --out") from None
+    except OSError:  # a file system without locks: run unguarded rather than not at all
+        os.close(fd)
+        lock_file(path).unlink(missing_ok=True)
+        return None
     return fd
 
 
