@@ -482,7 +482,8 @@ def lock_file(path: Path) -> Path:
 def _writer_lock(path: Path) -> int | None:
     """Hold an exclusive lock on :func:`lock_file` for as long as a run writes the store.
 
-    Returns the descriptor (None where the platform has no ``flock``). A second run on the same
+    Returns the descriptor (None where nothing can be locked: no ``flock``, or a file system
+    without locks). A second run on the same
     store is refused rather than left to compute the same rows (or to replace a store a run has
     just created).
 
