@@ -68,13 +68,11 @@ def _mesh_file(urdf: Path, name: str) -> Path:
         package, _, rest = name.removeprefix("package://").partition("/")
         roots = [folder, *folder.parents]
         roots += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-        tried = []
         for root in roots:
             for candidate in ((root / rest,) if root.name == package else ()) + (
                     root / package / rest,):
                 if candidate.is_file():
                     return candidate
-                tried.append(candidate)
         raise ModelError(f"{urdf}: mesh {name!r}: no folder of package {package!r} holds "
                          f"{rest!r} (looked in {folder} and the folders above it, and in "
                          "ROS_PACKAGE_PATH); set ROS_PACKAGE_PATH to the folder that holds "
