@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -12,14 +11,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from rich.console import Console
 
-from underact.cli.checks import check_output_file
+from underact.cli.checks import check_grasps_fit, check_output_file
 from underact.cli.common import eta_progress, make_folder
 from underact.exceptions import InputError, ModelError
 from underact.model.hand import Hand
 
 if TYPE_CHECKING:
     from underact.model.annotations import Symmetry
-    from underact.model.grasp import Grasp
     from underact.model.objects import Unit
 
 
@@ -92,7 +90,7 @@ def run_transpose(*, pool: Path, out: Path, symmetry_map: Path | None,
                 else HandAnnotations.of(hand_model).symmetry)
     if symmetry is None:
         raise ModelError(f"{hand_model.source} declares no symmetry; pass --map SYMMETRY.json")
-    _check_same_joints(pool, grasp_set.grasps, hand_model)
+    check_grasps_fit(hand_model, grasp_set.grasps, pool)
     _check_is_symmetry(symmetry_map or Path(hand_model.source), hand_model, symmetry)
     bodies = body_map(hand_model, symmetry)
     mirrored = {r.transpose_of for r in grasp_set.records.values() if r.transpose_of}
@@ -119,17 +117,6 @@ def run_transpose(*, pool: Path, out: Path, symmetry_map: Path | None,
                                f"({len(transposed)} new transposes{skipped}) to {out}",
                                highlight=False, markup=False)
     return 0
-
-
-def _check_same_joints(pool: Path, grasps: Sequence[Grasp], hand: Hand) -> None:
-    """The pool's grasps must pose this hand's joints (a pool of another hand is refused)."""
-    joints = set(hand.joint_names)
-    for grasp in grasps:
-        if set(grasp.joint_values) != joints:
-            other = sorted(set(grasp.joint_values) ^ joints)
-            raise InputError(f"{pool}: grasp {grasp.id!r} poses joints that {hand.source} "
-                             f"does not have, or not all of its joints (differing: {other}); "
-                             "was the pool made with another hand? pass its --hand")
 
 
 _SYMMETRY_TOLERANCE = 1e-6  # [m]: geometry a symmetry maps may miss its image by
