@@ -100,12 +100,8 @@ def _warn_outside_ranges(hand: Any, grasps: Any, source: Path, only: str | None)
         for j in np.flatnonzero((q < low - _RANGE_SLACK) | (q > high + _RANGE_SLACK)):
             found.append(f"grasps[{index}] ({grasp.id!r}) {hand.joint_names[j]} = {q[j]:.4g} "
                          f"outside [{low[j]:.4g}, {high[j]:.4g}]")
-    if found:
-        Console(stderr=True).print(
-            f"[yellow]warning:[/] {escape(str(source))}: {len(found)} joint value(s) outside "
-            f"the joint's range, a posture the hand cannot take: "
-            f"{escape('; '.join(found[:3]))}{'; …' if len(found) > 3 else ''}",
-            highlight=False, soft_wrap=True)
+    _warn_list(source, f"{len(found)} joint value(s) outside the joint's range, a posture the "
+               "hand cannot take", found)
 
 
 _OFF_BODY = 0.01  # [m]: a contact point this far outside its link's bounding spheres
@@ -126,9 +122,14 @@ def _warn_off_the_hand(hand: Any, grasps: Any, source: Path, only: str | None) -
         for number in np.flatnonzero(clearance > _OFF_BODY):
             found.append(f"grasps[{index}] ({grasp.id!r}) contacts[{number}] "
                          f"{1e3 * clearance[number]:.0f} mm off {grasp.contacts[number].body!r}")
+    _warn_list(source, f"{len(found)} contact point(s) are not on their link at the grasp's "
+               "posture (the analysis would use them as given)", found)
+
+
+def _warn_list(source: Path, what: str, found: list[str]) -> None:
+    """``warning: SOURCE: WHAT: the first three of found; …`` on one line, if any."""
     if found:
         Console(stderr=True).print(
-            f"[yellow]warning:[/] {escape(str(source))}: {len(found)} contact point(s) are not "
-            f"on their link at the grasp's posture (the analysis would use them as given): "
+            f"[yellow]warning:[/] {escape(str(source))}: {escape(what)}: "
             f"{escape('; '.join(found[:3]))}{'; …' if len(found) > 3 else ''}",
             highlight=False, soft_wrap=True)
