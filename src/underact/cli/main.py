@@ -204,6 +204,8 @@ def hand(
         from underact.model.hand import Hand
         from underact.model.urdf import is_urdf
 
+        if mjcf is not None:
+            check_output_file(mjcf, hand_file)
         model = Hand.from_file(hand_file)
         render_hand(model, console())
         urdf = is_urdf(hand_file)
@@ -218,10 +220,10 @@ def hand(
                                        "joint springs can press on an object", highlight=False,
                                        markup=False, soft_wrap=True)
         if mjcf is not None:
-            check_output_file(mjcf, hand_file)
-            source = "URDF" if urdf else "MJCF"
-            write_text_atomic(mjcf, f"<!-- written by underact from the {source} {hand_file}; "
-                              "add <tendon>, <actuator> and joint stiffness/springref here -->\n"
+            named = str(hand_file).replace("--", "- -")  # '--' may not appear in a comment
+            kind = "URDF" if urdf else "MJCF"
+            write_text_atomic(mjcf, f"<!-- written by underact from the {kind} {named}; add "
+                              "<tendon>, <actuator> and joint stiffness/springref here -->\n"
                               + model.make_spec().to_xml())
             Console(stderr=True).print(f"wrote {mjcf}", highlight=False, markup=False)
         return 0
