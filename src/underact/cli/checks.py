@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 from rich.markup import escape
 
+from underact.cli.common import make_folder
 from underact.exceptions import InputError
 
-__all__ = ["check_grasps_fit", "check_output_file", "warn_if_other_hand"]
+__all__ = ["check_grasps_fit", "check_output_file", "make_run_folder", "warn_if_other_hand"]
 
 
 def check_output_file(out: Path, *inputs: Path | None, option: str = "--out",
@@ -34,6 +36,24 @@ def check_output_file(out: Path, *inputs: Path | None, option: str = "--out",
         raise InputError(f"{option} {out}: {parent} is a file, not a folder")
     if not parent.exists():
         raise InputError(f"{option} {out}: the folder {parent} does not exist")
+
+
+def make_run_folder(out: Path, *, marker: str, what: str,
+                    is_run: Callable[[Path], bool] = Path.is_file,
+                    ignored: Collection[str] = ()) -> None:
+    """Create a run folder OUT; refuse a file, or a folder of other files than an earlier run.
+
+    An earlier run of ``what`` is recognised by ``is_run(OUT / marker)``; the names in
+    ``ignored`` (e.g. a lock file) do not count as other files.
+    """
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: --out must be a folder; this is a file")
+    if (out.is_dir() and not is_run(out / marker)
+            and any(p.name not in ignored for p in out.iterdir())):
+        raise InputError(f"{out}: this folder holds other files than an earlier {what} (no "
+                         f"{marker} of one), which the run's outputs would overwrite; choose "
+                         "a new or empty --out")
+    make_folder(out)
 
 
 def warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path, *,

@@ -16,8 +16,8 @@ from rich.console import Console
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.checks import check_grasps_fit, warn_if_other_hand
-from underact.cli.common import console, make_folder
+from underact.cli.checks import check_grasps_fit, make_run_folder, warn_if_other_hand
+from underact.cli.common import console
 from underact.design.design_file import DesignSpace
 from underact.design.global_qp import DesignBounds, GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow
@@ -34,7 +34,7 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
     from underact.design.gripper_study import run_gripper_study
     from underact.model.builtin_hands import load_hand
 
-    _run_folder(out, "table1.md", "the paper's gripper study")
+    make_run_folder(out, marker="table1.md", what="run of the paper's gripper study")
     since = time.time()
     err = Console(stderr=True)
     hand = load_hand("paper-gripper")
@@ -73,17 +73,6 @@ def _wrote(out: Path, since: float) -> None:
                    if p.is_file() and not p.name.startswith(".") and p.stat().st_mtime >= since - 1)
     Console(stderr=True).print(f"wrote {out}/: {', '.join(names)}", highlight=False,
                                markup=False, soft_wrap=True)
-
-
-def _run_folder(out: Path, marker: str, what: str) -> None:
-    """Create OUT; refuse a file, or a folder of other files than an earlier run of ``what``."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: --out must be a folder; this is a file")
-    if out.is_dir() and any(out.iterdir()) and not _holds_run(out / marker):
-        raise InputError(f"{out}: this folder holds other files than an earlier run of {what} "
-                         f"(no {marker} of one), which the run's outputs could overwrite; "
-                         "choose a new or empty --out")
-    make_folder(out)
 
 
 def _holds_run(marker: Path) -> bool:
@@ -240,7 +229,8 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
         raise InputError(f"{pool}: the pool has no grasps")
     warn_if_other_hand(grasp_set.hand_sha256, hand_file, pool)
     _check_pool_hand(pool, hand, grasps, None)
-    _run_folder(out, "design.json", f"an optimisation of {hand_file}")
+    make_run_folder(out, marker="design.json", what=f"optimisation of {hand_file}",
+                    is_run=_holds_run)
     since = time.time()
     blocks = design_blocks(hand, grasps, space)
     result = solve_global_design(blocks, design_bounds(space), tendon_force=space.tendon_force)

@@ -19,7 +19,8 @@ from rich.markup import escape
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.common import console, eta_progress, make_folder
+from underact.cli.checks import make_run_folder
+from underact.cli.common import console, eta_progress
 from underact.design.store import lock_file
 from underact.design.sweep import (
     DESIGNS_PER_TASK,
@@ -158,19 +159,6 @@ def _whole_space_grid(space: Any) -> str:
     return ",".join(f"{p.name}={p.low!r};{p.high!r}" for p in space.parameters)
 
 
-def _run_folder(out: Path, kind: str) -> None:
-    """Create OUT, refusing a file or a folder of other files (they would be overwritten)."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: --out must be a folder for the {kind}'s outputs; this is a file")
-    lock = lock_file(out / "results.sqlite").name
-    if out.is_dir() and not (out / "results.sqlite").exists() and any(
-            p.name != lock for p in out.iterdir()):
-        raise InputError(f"{out}: this folder holds other files and no results.sqlite, so it is "
-                         f"not a {kind} run: the {kind}'s outputs would overwrite them; choose "
-                         "a new or empty --out")
-    make_folder(out)
-
-
 def _wrote(out: Path, names: list[str]) -> None:
     """The closing line: the files the command wrote, as they are on disk now."""
     written = [n for n in names if (out / n).is_file()]
@@ -192,7 +180,8 @@ def _sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
     out = options.out
     pool = spec_pool(spec)
     check_designs(spec)
-    _run_folder(out, "sweep")
+    make_run_folder(out, marker="results.sqlite", what="sweep",
+                    ignored={lock_file(out / "results.sqlite").name})
     err = Console(stderr=True)
     store_path = out / "results.sqlite"
     with open_executor(workers=options.workers, scheduler=options.scheduler,
@@ -346,7 +335,8 @@ def _search_command(spec: SweepSpec, options: SweepOptions, *, method: str, eval
     out = options.out
     pool = spec_pool(spec)
     check_designs(spec)
-    _run_folder(out, "search")
+    make_run_folder(out, marker="results.sqlite", what="search",
+                    ignored={lock_file(out / "results.sqlite").name})
     err = Console(stderr=True)
     with open_executor(workers=options.workers, scheduler=options.scheduler,
                        local_cluster=options.local_cluster) as executor, \
