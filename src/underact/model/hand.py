@@ -579,10 +579,7 @@ class Hand:
         row = 0
         for b, (pose, bodies, points) in enumerate(
                 zip(base_poses, contact_bodies, contact_points, strict=True)):
-            views.body_pos[self._base_id] = pose.position
-            views.body_quat[self._base_id] = pose.quaternion
-            views.qpos[:] = q[b]
-            mujoco.mj_kinematics(model, data)
+            self._place(q[b], pose)
             mujoco.mj_comPos(model, data)
             mujoco.mj_tendon(model, data)
             tendon_values[b] = views.ten_j.ravel()
@@ -608,11 +605,8 @@ class Hand:
         body, so a point on the body's surface gives 0 and a positive value means the point is
         not on the body at this posture. NaN for a body without geoms.
         """
-        model, data, views = self._model, self._data, self._views
-        views.body_pos[self._base_id] = base_pose.position
-        views.body_quat[self._base_id] = base_pose.quaternion
-        views.qpos[:] = np.asarray(joint_values, dtype=float)
-        mujoco.mj_kinematics(model, data)
+        model, data = self._model, self._data
+        self._place(np.asarray(joint_values, dtype=float), base_pose)
         points = np.asarray(contact_points, dtype=float).reshape(-1, 3)
         geom_body = np.asarray(model.geom_bodyid)
         clearances = np.full(len(contact_bodies), np.nan)
@@ -623,6 +617,14 @@ class Hand:
                         - model.geom_rbound[geoms])
                 clearances[k] = max(float(gaps.min()), 0.0)
         return clearances
+
+    def _place(self, joint_values: FloatArray, base_pose: Pose) -> None:
+        """Pose the base and the joints (nv,) and run MuJoCo's forward kinematics."""
+        views = self._views
+        views.body_pos[self._base_id] = base_pose.position
+        views.body_quat[self._base_id] = base_pose.quaternion
+        views.qpos[:] = joint_values
+        mujoco.mj_kinematics(self._model, self._data)
 
     def _dense_tendon_jacobians(self, values: FloatArray) -> FloatArray:
         """(B, n_tendon, nv) from B copies (B, size) of MuJoCo's ``ten_J`` storage."""
