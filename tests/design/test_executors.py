@@ -181,6 +181,17 @@ def test_task_exception_propagates_naming_the_task(workers: int) -> None:
         assert yielded == 7
 
 
+@pytest.mark.slow
+def test_local_cluster_reports_a_task_failure_once(capfd: pytest.CaptureFixture[str]) -> None:
+    """The re-raised exception is the report: the local workers do not also log a traceback."""
+    with open_executor(workers=2, local_cluster=True) as executor:
+        with pytest.raises(ValueError, match="bad input 7") as info:
+            list(stream_results(executor, failing_task, range(10), max_in_flight=4))
+    assert "raised by the task 7" in info.value.__notes__
+    stderr = capfd.readouterr().err
+    assert "Compute Failed" not in stderr and "bad input" not in stderr
+
+
 def test_stopping_early_cancels_pending_tasks() -> None:
     submitted: list[Future[Any]] = []
 

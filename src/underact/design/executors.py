@@ -16,6 +16,10 @@ the other workers; the future of :meth:`distributed.Client.get_executor` stays p
 meanwhile and completes normally, so no task is lost (tests/design/test_executors.py checks
 this with a real scheduler). A task that kills several workers in turn fails with
 ``distributed.KilledWorker`` (Dask's ``distributed.scheduler.allowed-failures``, default 3).
+
+A task's exception reaches the caller once, re-raised by :func:`stream_results`; the workers of a
+local Dask cluster, whose logs share the caller's terminal, do not also log it ("Compute
+Failed"). Workers of a scheduler you started log as you configured them.
 """
 
 from __future__ import annotations
@@ -171,6 +175,9 @@ def _dask_executor(*, workers: int, scheduler: str | None,
                 scheduler_kwargs={"dashboard_address": ":0"})  # its HTTP server: any free port
         client = _connect(distributed, scheduler, cluster, timeout)
         try:
+            if cluster is not None:
+                from underact.design._dask_plugin import QuietTaskFailures
+                client.register_plugin(QuietTaskFailures(), name="underact-quiet-failures")
             executor: Executor = client.get_executor(pure=False)
             clean = False
             try:
