@@ -30,7 +30,7 @@ def blocks(page: Path) -> list[tuple[str, str]]:
 def run_page(page: Path, folder: Path, languages: set[str]) -> int:
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}"
                                  f"{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
-    namespace: dict[str, object] = {"__name__": "__docs__"}
+    namespace: dict[str, object] = {"__name__": "__main__"}  # as in a notebook, or a script
     ran = 0
     cwd = Path.cwd()
     os.chdir(folder)
