@@ -483,3 +483,90 @@ def test_optimal_claim_that_violates_equilibrium_is_not_stable(
     result = underact.solve_equilibrium_problem(problem, backend=backend, on_failure="record")
     assert backend.calls == 1
     assert result.verdict is Verdict.INDETERMINATE
+
+
+# ----------------------------------------------------------------------------- API arguments
+
+
+@pytest.mark.parametrize("on_failure", ["ignore", "raises", None])
+def test_unknown_on_failure_is_refused(hand: underact.Hand, pinch: underact.Grasp,
+                                       on_failure: object) -> None:
+    with pytest.raises(underact.ProblemDefinitionError, match="on_failure must be 'raise' or"):
+        underact.analyze_grasp(hand, pinch, actuation=GIVEN, on_failure=on_failure)  # type: ignore[arg-type]
+    with pytest.raises(underact.ProblemDefinitionError, match="on_failure"):
+        underact.analyze_grasps(hand, [pinch], actuation=GIVEN, on_failure=on_failure)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("chunk_size", [0, -1, 2.5, True])
+def test_bad_chunk_size_is_refused(hand: underact.Hand, pinch: underact.Grasp,
+                                   chunk_size: object) -> None:
+    with pytest.raises(underact.ProblemDefinitionError, match="chunk_size"):
+        underact.analyze_grasps(hand, [pinch], actuation=GIVEN, chunk_size=chunk_size)  # type: ignore[arg-type]
+
+
+def test_one_grasp_given_to_the_batch_analysis(hand: underact.Hand,
+                                               pinch: underact.Grasp) -> None:
+    with pytest.raises(underact.ProblemDefinitionError, match="call analyze_grasp"):
+        underact.analyze_grasps(hand, pinch, actuation=GIVEN)  # type: ignore[arg-type]
+
+
+def test_batch_analysis_takes_a_backend_instance(hand: underact.Hand,
+                                                 pinch: underact.Grasp) -> None:
+    """As analyze_grasp does: the instance solves the batch (a liar's answers are refused)."""
+    backend = _ClaimsInfeasibleBackend()
+    results = underact.analyze_grasps(hand, [pinch, pinch], actuation=GIVEN, backend=backend)
+    assert backend.calls >= 1
+    assert [r.verdict for r in results] == [Verdict.INDETERMINATE] * 2
+
+
+@pytest.mark.parametrize("edges", [4.5, "8", True])
+def test_non_integer_friction_edges(hand: underact.Hand, pinch: underact.Grasp,
+                                    edges: object) -> None:
+    with pytest.raises(underact.ProblemDefinitionError, match="friction_edges"):
+        underact.analyze_grasp(hand, pinch, actuation=GIVEN, friction_edges=edges)  # type: ignore[arg-type]
+
+
+def test_unknown_contact_type_lists_the_types(pinch: underact.Grasp) -> None:
+    contact = pinch.contacts[0]
+    with pytest.raises(underact.ProblemDefinitionError, match=r"\['point', 'soft'\]"):
+        underact.Contact(body=contact.body, point=contact.point, normal=contact.normal,
+                         mu=0.5, type="sticky")  # type: ignore[arg-type]
+
+
+def test_contacts_must_be_contact_objects(pinch: underact.Grasp) -> None:
+    with pytest.raises(underact.ProblemDefinitionError, match=r"contacts\[1\] must be a Contact"):
+        dataclasses.replace(pinch, contacts=(pinch.contacts[0], {"body": "left_2"}))
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("bisection_iterations", -3), ("balance_iterations", 0), ("friction_edges", 2),
+    ("friction_edges", 8.0), ("backend", "osqp")])
+def test_bad_closing_settings_are_refused_at_construction(field: str, value: object) -> None:
+    from underact.analysis.closing import TendonClosingSettings
+
+    with pytest.raises(underact.ProblemDefinitionError, match=f"closing setting {field}"):
+        TendonClosingSettings(**{field: value})  # type: ignore[arg-type]
+
+
+def test_pool_objects_must_be_mesh_objects(hand: underact.Hand) -> None:
+    from underact.analysis.pools import generate_pool
+
+    with pytest.raises(underact.InputError, match=r"objects\[0\] must be a MeshObject"):
+        generate_pool(hand, ["can"])  # type: ignore[list-item]
+
+
+def test_protocol_bounds_stage_is_checked() -> None:
+    from underact.design.gripper_design import protocol_bounds
+
+    with pytest.raises(underact.InputError, match="stage and optimisation are 1 or 2"):
+        protocol_bounds(stage=3, optimisation=1)
+    with pytest.raises(underact.InputError, match="routes="):
+        protocol_bounds(stage=2, optimisation=1)
+
+
+def test_run_folders_may_be_given_as_strings(tmp_path: Path) -> None:
+    from underact.design.sweep_replay import is_search_run, spec_from_run
+
+    assert not is_search_run(str(tmp_path))
+    with pytest.raises(underact.InputError, match=str(tmp_path)):
+        spec_from_run(str(tmp_path))

@@ -263,3 +263,12 @@ def test_compiled_closing_equals_the_python_stepping() -> None:
     assert compared >= 10 and events >= 10
     scene.native = False
     assert native_path(Closer(scene, touch, mechanism, np.ones(1), spec.closing)) is None
+
+
+@pytest.mark.parametrize("mu", [-0.5, math.nan])
+def test_bad_mu_is_refused_before_the_closing_runs(mu: float) -> None:
+    hand = _hand([_finger("f", 1.0, arms=(0.01, 0.006), stiffness=(0.05, 0.02))])
+    scene = Scene(hand, [FAR], object_name="spheres")
+    with pytest.raises(ProblemDefinitionError, match="^mu must be finite"):
+        close_underactuated(scene, Pose.identity(), TendonMechanism(hand),
+                            grasp_object=OBJECT, mu=mu, force=3.0)

@@ -52,6 +52,7 @@ ends closed and a finger that meets the object is loaded by the full force.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -63,12 +64,13 @@ from underact.analysis.actuation import GivenTension
 from underact.analysis.closing_steps import Closer, ClosingSnapshot, State, lever_bounds
 from underact.analysis.equilibrium import analyze_grasp, analyze_grasps
 from underact.analysis.result import EquilibriumResult, Verdict
-from underact.exceptions import ModelError, ProblemDefinitionError
+from underact.exceptions import ModelError, ProblemDefinitionError, format_choices
 from underact.model.annotations import HandAnnotations
 from underact.model.grasp import Grasp, GraspObject
 from underact.model.hand import Hand
 from underact.model.pose import Pose
 from underact.model.scene import DEFAULT_TOUCH_DISTANCE, DetectedContact, Scene
+from underact.solvers import BACKENDS
 from underact.typed import BoolArray, FloatArray
 
 __all__ = ["ClosingSnapshot", "ClosingTrace", "TendonClosing", "TendonClosingSettings",
@@ -119,6 +121,16 @@ class TendonClosingSettings:
             if not (np.isfinite(value) and value > 0):
                 raise ProblemDefinitionError(f"closing setting {name} must be > 0, "
                                              f"got {value!r}")
+        for name, least in (("bisection_iterations", 0), ("balance_iterations", 1),
+                            ("friction_edges", 3)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ProblemDefinitionError(f"closing setting {name} must be an integer "
+                                             f"≥ {least}, got {value!r}")
+        if self.backend != "auto" and self.backend not in BACKENDS:
+            raise ProblemDefinitionError(
+                f"closing setting backend must be one of {format_choices([*BACKENDS, 'auto'])},"
+                f" got {self.backend!r}")
 
 
 class TendonMechanism:
@@ -311,6 +323,8 @@ def close_underactuated(scene: Scene, base_pose: Pose, mechanism: TendonMechanis
     grasp_id
         Prefix of the analysed grasps' ids.
     """
+    if not (math.isfinite(mu) and mu >= 0):
+        raise ProblemDefinitionError(f"mu must be finite and ≥ 0, got {mu!r}")
     settings = settings or TendonClosingSettings()
     trace = trace_closing(scene, base_pose, mechanism, force=force, settings=settings)
     grasps, actuations = closing_grasps(trace, mechanism.hand, grasp_object=grasp_object,

@@ -58,11 +58,21 @@ def solve_equilibrium_problem(
     SolverNotAvailable
         Unknown or uninstalled backend name.
     """
-    solver = make_backend(backend, tolerances=problem.tolerances) if isinstance(
-        backend, str) else backend
+    _check_on_failure(on_failure)
+    solver = _backend(backend, problem.tolerances)
     result = build_result(problem, _solve(problem, solver))
     _check_answered(result, on_failure)
     return result
+
+
+def _backend(backend: str | QPBackend, tolerances: Tolerances) -> QPBackend:
+    return make_backend(backend, tolerances=tolerances) if isinstance(backend, str) else backend
+
+
+def _check_on_failure(on_failure: object) -> None:
+    if on_failure not in ("raise", "record"):
+        raise ProblemDefinitionError(
+            f"on_failure must be 'raise' or 'record', got {on_failure!r}")
 
 
 def _solve(problem: EquilibriumProblem, solver: QPBackend) -> QPSolution:
@@ -102,6 +112,17 @@ def analyze_grasp(
 ) -> EquilibriumResult:
     """Analyse one grasp: build its equilibrium QP (eq 7–8) and solve it into a verdict.
 
+    ``actuation`` says how the tendons are driven (:mod:`underact.analysis.actuation`);
+    ``friction_edges`` is the number of edges of the linearised friction cones, and the other
+    arguments are as for :func:`solve_equilibrium_problem`.
+
+    Raises
+    ------
+    ProblemDefinitionError
+        The grasp does not fit the hand (unknown joint or body, bad values), or a bad argument.
+    SolverError
+        As :func:`solve_equilibrium_problem`.
+
     Examples
     --------
     >>> import underact
@@ -121,7 +142,7 @@ def analyze_grasps(
     grasps: Iterable[Grasp],
     *,
     actuation: ActuationMode | Sequence[ActuationMode],
-    backend: str = DEFAULT_BACKEND,
+    backend: str | QPBackend = DEFAULT_BACKEND,
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
     on_failure: OnFailure = "record",
@@ -135,8 +156,24 @@ def analyze_grasps(
     ``actuation`` is one mode for all grasps, or one
     :class:`~underact.analysis.actuation.GivenTension` per grasp (e.g. the forces of the
     instants of a closing); each result is the same as the grasp's own analysis.
+    ``backend``, ``friction_edges``, ``tolerances`` and ``on_failure`` are as for
+    :func:`analyze_grasp` and :func:`solve_equilibrium_problem`; ``progress`` is called with
+    each result as it is made.
+
+    Raises
+    ------
+    ProblemDefinitionError
+        A bad grasp or argument (``chunk_size`` < 1, as many actuations as grasps, …).
+    SolverError
+        As :func:`solve_equilibrium_problem`.
     """
-    solver = make_backend(backend, tolerances=tolerances)
+    _check_on_failure(on_failure)
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+        raise ProblemDefinitionError(f"chunk_size must be an integer ≥ 1, got {chunk_size!r}")
+    if isinstance(grasps, Grasp):
+        raise ProblemDefinitionError("analyze_grasps takes an iterable of grasps; for one "
+                                     "grasp, call analyze_grasp")
+    solver = _backend(backend, tolerances)
     results: list[EquilibriumResult] = []
     pending = list(grasps)
     per_grasp = actuation if isinstance(actuation, Sequence) else None

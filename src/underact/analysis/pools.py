@@ -182,6 +182,12 @@ def generate_pool(hand: Hand, objects: Sequence[MeshObject], *,
         :data:`MAX_APPROACHES_PER_OBJECT` approaches on an object.
     """
     settings = settings or PoolSettings()
+    from underact.model.objects import MeshObject  # trimesh: imported when a pool is made
+
+    for index, obj in enumerate(objects):
+        if not isinstance(obj, MeshObject):
+            raise InputError(f"objects[{index}] must be a MeshObject (underact.load_object, "
+                             f"or builtin_object for a built-in), got {obj!r}")
     names = [obj.name for obj in objects]
     if len(set(names)) != len(names):
         raise InputError(f"object names must be unique, got {names}")

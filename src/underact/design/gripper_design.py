@@ -15,6 +15,7 @@ import numpy as np
 
 from underact.design.global_qp import DesignBounds, GraspBlocks
 from underact.design.grasp_maps import grasp_maps
+from underact.exceptions import InputError
 from underact.model.grasp import Grasp
 from underact.model.gripper import GripperDesign, route_matrix
 from underact.model.hand import Hand
@@ -76,7 +77,8 @@ def protocol_bounds(*, stage: int, optimisation: int, routes: Sequence[float] | 
         (:func:`route_validity_rows`); None adds no such rows.
     """
     if stage not in (1, 2) or optimisation not in (1, 2):
-        raise ValueError("stage and optimisation are 1 or 2")
+        raise InputError(f"stage and optimisation are 1 or 2, got {stage!r} and "
+                         f"{optimisation!r}")
     base = design or GripperDesign.ad_hoc()
     p_min = np.array([-5 * MM] * 6 + [5 * MM, 20 * MM])
     p_max = np.array([5 * MM] * 6 + [5 * MM, 20 * MM])
@@ -88,7 +90,7 @@ def protocol_bounds(*, stage: int, optimisation: int, routes: Sequence[float] | 
         rhs.append(25 * MM)
     if stage == 2:
         if routes is None:
-            raise ValueError("stage 2 needs the stage-1 routes")
+            raise InputError("stage 2 needs the stage-1 routes (routes=)")
         p_min[:6] = p_max[:6] = np.asarray(routes, dtype=float)
         p_min[6:] = p_max[6:] = [base.joint_radius, base.link_length]
         k_min, k_max = np.full(6, 1.0 * N_MM_PER_RAD), np.full(6, 2.0 * N_MM_PER_RAD)

@@ -78,12 +78,13 @@ class Replay:
     grasp: Grasp | None
 
 
-def is_search_run(run: Path) -> bool:
+def is_search_run(run: str | Path) -> bool:
     """Whether ``run`` is the folder of an ``underact search`` (its search.json, no summary)."""
+    run = Path(run)
     return not (run / "summary.json").exists() and (run / "search.json").exists()
 
 
-def spec_from_run(run: Path) -> SweepSpec:
+def spec_from_run(run: str | Path) -> SweepSpec:
     """The spec of the sweep (or search) in ``run`` (module docstring).
 
     A search run's spec is the one its evaluations ran with; its designs are the rows' values
@@ -95,6 +96,7 @@ def spec_from_run(run: Path) -> SweepSpec:
         No summary, a hand or mesh file not found or changed since the sweep, or inputs that
         the rebuilt spec does not reproduce.
     """
+    run = Path(run)
     path = run / ("search.json" if is_search_run(run) else "summary.json")
     if not path.exists() and (run / "results.sqlite").exists():
         raise InputError(f"{run}: the run has not finished (results.sqlite but no summary.json "
@@ -128,7 +130,8 @@ def row_values(spec: SweepSpec, row: Mapping[str, Any]) -> tuple[float, ...]:
     return tuple(float(row[a.name]) for a in spec.grid)
 
 
-def run_design(run: Path, spec: SweepSpec, design: int | None) -> tuple[int, tuple[float, ...]]:
+def run_design(run: str | Path, spec: SweepSpec,
+               design: int | None) -> tuple[int, tuple[float, ...]]:
     """(index, parameter values) of design ``design`` of the run in ``run``; None: its best.
 
     A sweep's designs are its grid points and its best the Fig-3 optimum (summary.json); a
@@ -140,6 +143,7 @@ def run_design(run: Path, spec: SweepSpec, design: int | None) -> tuple[int, tup
     InputError
         An index the run does not have, or a record that is not a run's.
     """
+    run = Path(run)
     search = is_search_run(run)
     path = run / ("search.json" if search else "summary.json")
     try:

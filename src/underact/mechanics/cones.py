@@ -80,8 +80,9 @@ def build_generator_candidates(
         None when every candidate is a generator, else (k, c) bool: which candidates are (in
         that order they are the rows of :func:`build_contact_generators`).
     """
-    if num_edges < 3:
-        raise ProblemDefinitionError(f"friction cones need at least 3 edges, got {num_edges}")
+    if isinstance(num_edges, bool) or not isinstance(num_edges, int | np.integer) or num_edges < 3:
+        raise ProblemDefinitionError(
+            f"friction cones need an integer ≥ 3 of edges (friction_edges), got {num_edges!r}")
     mu = np.asarray(mu, dtype=float)
     torsional = np.asarray(torsional_mu, dtype=float)
     k = frames.shape[0]

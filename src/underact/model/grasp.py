@@ -46,6 +46,15 @@ def _check_coefficient(value: float, what: str) -> float:
     return value
 
 
+def _contact_type(value: object, body: str) -> ContactType:
+    try:
+        return ContactType(value)
+    except ValueError:
+        raise ProblemDefinitionError(
+            f"contact on {body!r}: type must be one of {[t.value for t in ContactType]}, "
+            f"got {value!r}") from None
+
+
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class Contact:
     """One hand–object contact.
@@ -91,7 +100,7 @@ class Contact:
         object.__setattr__(self, "point", point)
         object.__setattr__(self, "normal", normal)
         object.__setattr__(self, "mu", _check_coefficient(self.mu, f"contact on {self.body!r}: mu"))
-        object.__setattr__(self, "type", ContactType(self.type))
+        object.__setattr__(self, "type", _contact_type(self.type, self.body))
         torsional = _check_coefficient(self.torsional_mu,
                                        f"contact on {self.body!r}: torsional_mu")
         if self.type is ContactType.POINT and torsional != 0.0:
@@ -189,6 +198,11 @@ class Grasp:
             values[str(name)] = value
         object.__setattr__(self, "joint_values", MappingProxyType(values))
         object.__setattr__(self, "contacts", tuple(self.contacts))
+        for index, contact in enumerate(self.contacts):
+            if not isinstance(contact, Contact):
+                raise ProblemDefinitionError(
+                    f"grasp {self.id!r}: contacts[{index}] must be a Contact, got "
+                    f"{type(contact).__name__}")
         if not self.contacts:
             raise ProblemDefinitionError(f"grasp {self.id!r} has no contacts")
         arrays = (np.array([c.point for c in self.contacts]),
