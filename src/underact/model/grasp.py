@@ -46,7 +46,7 @@ def _check_coefficient(value: float, what: str) -> float:
     return value
 
 
-def _contact_type(value: object, body: str) -> ContactType:
+def _contact_type(value: str, body: str) -> ContactType:
     try:
         return ContactType(value)
     except ValueError:
