@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,12 @@ import pytest
 from underact.analysis.pools import PoolSettings, generate_pool
 from underact.design.design_file import DesignParameter, DesignSpace, load_design
 from underact.design.global_qp import solve_global_design
-from underact.design.linear_design import design_blocks, design_bounds, export_design
+from underact.design.linear_design import (
+    design_blocks,
+    design_bounds,
+    export_design,
+    optimize_design,
+)
 from underact.exceptions import InputError
 from underact.model.builtin_hands import two_finger_xml
 from underact.model.hand import Hand
@@ -97,6 +103,20 @@ def test_the_optimum_respects_the_file_and_exports_to_mjcf(setup, tmp_path: Path
     assert arms[left, optimised.joint_names.index("left_j2")] == pytest.approx(0.008)  # kept
     stiffness = optimised.mj_model.jnt_stiffness
     assert stiffness[optimised.joint_names.index("right_j3")] == pytest.approx(result.k[0])
+
+
+def test_optimize_design_solves_at_the_files_tendon_force(setup) -> None:  # noqa: ANN001
+    """The file's δ is used (a caller of solve_global_design must pass it; its default is 1 N)."""
+    _, hand, space, grasps = setup
+    strong = dataclasses.replace(space, tendon_force=5.0)
+    blocks = design_blocks(hand, grasps, space)
+    at_five = solve_global_design(blocks, design_bounds(space), tendon_force=5.0)
+    at_one = solve_global_design(blocks, design_bounds(space), tendon_force=1.0)
+    result = optimize_design(hand, grasps, strong)
+    np.testing.assert_allclose(result.p, at_five.p, atol=1e-9)
+    np.testing.assert_allclose(result.k, at_five.k, atol=1e-9)
+    assert result.objective == pytest.approx(at_five.objective, rel=1e-6)
+    assert abs(result.objective - at_one.objective) > 1e-3 * at_one.objective
 
 
 @pytest.mark.parametrize(("text", "match"), [

@@ -131,16 +131,20 @@ class DesignBounds:
             crossed = np.flatnonzero(np.asarray(low) > np.asarray(high))
             if crossed.size:
                 raise ProblemDefinitionError(f"{what} bounds cross at indices {crossed.tolist()}")
-        for matrix, rhs, size, what in ((self.p_equality, self.p_rhs, len(self.p_min), "p"),
-                                        (self.k_equality, self.k_rhs, len(self.k_min), "k"),
-                                        (self.p_inequality, self.p_upper, len(self.p_min),
-                                         "p inequality")):
+        for matrix, rhs, size, what in (
+                (self.p_equality, self.p_rhs, len(self.p_min), "p_equality and p_rhs"),
+                (self.k_equality, self.k_rhs, len(self.k_min), "k_equality and k_rhs"),
+                (self.p_inequality, self.p_upper, len(self.p_min), "p_inequality and p_upper")):
             if (matrix is None) != (rhs is None):
-                raise ProblemDefinitionError(f"{what} equality needs both matrix and rhs")
-            if matrix is not None and rhs is not None and (
-                    np.ndim(matrix) != 2 or np.shape(matrix)[1] != size
-                                       or np.shape(rhs) != (np.shape(matrix)[0],)):
-                raise ProblemDefinitionError(f"{what} equality must be (E, {size}) with (E,) rhs")
+                raise ProblemDefinitionError(f"{what}: give both or neither")
+            if matrix is None or rhs is None:
+                continue
+            if (np.ndim(matrix) != 2 or np.shape(matrix)[1] != size
+                    or np.shape(rhs) != (np.shape(matrix)[0],)):
+                raise ProblemDefinitionError(f"{what} must be (E, {size}) and (E,), got "
+                                             f"{np.shape(matrix)} and {np.shape(rhs)}")
+            if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(rhs))):
+                raise ProblemDefinitionError(f"{what} must be finite")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -204,8 +208,11 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
     if not blocks:
         raise ProblemDefinitionError("the global design QP needs at least one grasp")
     bounds.check()
-    if amplitude_sum is not None and not amplitude_sum > 0:
-        raise ProblemDefinitionError(f"amplitude_sum must be > 0 N or None, got {amplitude_sum}")
+    for block in blocks:
+        _check_block(block, len(bounds.p_min), len(bounds.k_min))
+    if amplitude_sum is not None and not (np.isfinite(amplitude_sum) and amplitude_sum > 0):
+        raise ProblemDefinitionError(f"amplitude_sum must be finite and > 0 N, or None; got "
+                                     f"{amplitude_sum}")
     if not (np.isfinite(tendon_force) and tendon_force > 0):
         raise ProblemDefinitionError(f"tendon_force must be > 0 N, got {tendon_force}")
     if backend not in _BACKENDS:
@@ -355,6 +362,10 @@ class _Layout:
 
 
 def _check_block(block: GraspBlocks, n_p: int, n_k: int) -> None:
+    """Shapes against the hand map and the bounds, and finite values, naming the field."""
+    if np.ndim(block.hand_map) != 2:
+        raise ProblemDefinitionError(f"grasp {block.id!r}: hand_map must be (nv, g), got shape "
+                                     f"{np.shape(block.hand_map)}")
     nv, g = block.hand_map.shape
     shapes = {"grasp_map": (6, g), "route_matrix": (nv, n_p), "route_offset": (nv,),
               "spring_matrix": (nv, n_k)}
@@ -362,10 +373,16 @@ def _check_block(block: GraspBlocks, n_p: int, n_k: int) -> None:
         shapes["fixed_torque"] = (nv,)
     for name, shape in shapes.items():
         if np.shape(getattr(block, name)) != shape:
-            raise ProblemDefinitionError(f"grasp {block.id!r}: {name} has shape "
-                                         f"{np.shape(getattr(block, name))}, expected {shape}")
-    if np.shape(block.limit_map)[0] != nv:
-        raise ProblemDefinitionError(f"grasp {block.id!r}: limit_map needs {nv} rows")
+            raise ProblemDefinitionError(
+                f"grasp {block.id!r}: {name} has shape {np.shape(getattr(block, name))}, "
+                f"expected {shape} (nv = {nv} rows and g = {g} columns of hand_map; "
+                f"P = {n_p} design parameters in the bounds' p_min, K = {n_k} in k_min)")
+    if np.ndim(block.limit_map) != 2 or np.shape(block.limit_map)[0] != nv:
+        raise ProblemDefinitionError(f"grasp {block.id!r}: limit_map must be ({nv}, n_limit), "
+                                     f"got shape {np.shape(block.limit_map)}")
+    for name in ("hand_map", "limit_map", *shapes):
+        if not np.all(np.isfinite(getattr(block, name))):
+            raise ProblemDefinitionError(f"grasp {block.id!r}: {name} holds NaN or inf")
 
 
 def _solve(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,

@@ -23,7 +23,12 @@ import mujoco
 import numpy as np
 
 from underact.design.design_file import DesignParameter, DesignSpace
-from underact.design.global_qp import DesignBounds, GraspBlocks
+from underact.design.global_qp import (
+    DesignBounds,
+    GlobalDesignResult,
+    GraspBlocks,
+    solve_global_design,
+)
 from underact.design.grasp_maps import grasp_maps
 from underact.exceptions import InputError, ModelError, format_choices
 from underact.model.grasp import Grasp
@@ -31,7 +36,7 @@ from underact.model.hand import Hand
 from underact.typed import FloatArray
 
 __all__ = ["design_blocks", "design_bounds", "design_values", "design_variant",
-           "export_design"]
+           "export_design", "optimize_design"]
 
 
 def _fixed_tendon_coefficients(hand: Hand) -> dict[tuple[str, str], float]:
@@ -118,8 +123,27 @@ def _route_matrix(hand: Hand, arms: Sequence[DesignParameter], ratio: FloatArray
     return matrix, replaced
 
 
+def optimize_design(hand: Hand, grasps: Sequence[Grasp], space: DesignSpace, *,
+                    bounds: DesignBounds | None = None,
+                    backend: str = "auto") -> GlobalDesignResult:
+    """The design of ``space`` that best balances ``grasps`` (the global QP, paper eq 13–16).
+
+    :func:`design_blocks`, :func:`design_bounds` (or ``bounds``) and
+    :func:`~underact.design.global_qp.solve_global_design` at the design file's
+    ``tendon_force``, as ``underact optimize HAND.xml`` runs them. The result's ``p`` are the
+    space's moment arms [m] and ``k`` its stiffnesses [N·m/rad], each in file order
+    (``space.of_kind``).
+    """
+    return solve_global_design(design_blocks(hand, grasps, space),
+                               design_bounds(space) if bounds is None else bounds,
+                               tendon_force=space.tendon_force, backend=backend)
+
+
 def design_bounds(space: DesignSpace) -> DesignBounds:
-    """Bounds and equalities of a design space, p = moment arms, k = stiffnesses."""
+    """Bounds and equalities of a design space, p = moment arms, k = stiffnesses.
+
+    Solve with ``tendon_force=space.tendon_force`` (:func:`optimize_design` does).
+    """
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
     rows: dict[str, list[tuple[np.ndarray, float]]] = {"moment_arm": [], "stiffness": []}
     for terms, rhs in space.equalities:
