@@ -267,3 +267,45 @@ def test_merging_refuses_degenerate_points_and_normals() -> None:
         broken(bad_points, bad_normals)
         with pytest.raises(GeometryError, match="'finger'"):
             _merge(bodies, bad_points, bad_normals, gaps, 0.005, ("palm", "finger"))
+
+
+def _tilted_link(kind: str, tilt: float) -> Hand:
+    """A palm high above, and one link on a slide joint along z, tilted by ``tilt`` [rad] about x.
+
+    ``capsule``: radius 5 mm, 80 mm long; ``box``: 80 × 20 × 10 mm (half 40, 10, 5 mm).
+    """
+    geom = ('type="capsule" size="0.005 0.04"' if kind == "capsule"
+            else 'type="box" size="0.01 0.04 0.005"')
+    return Hand.from_xml_string(f"""
+<mujoco><worldbody><body name="palm" pos="0 0 0.3">
+  <geom type="sphere" size="0.003"/>
+  <body name="link"><joint name="j" type="slide" axis="0 0 1" range="-1 1"/>
+    <geom {geom} euler="{np.degrees(tilt) + (90 if kind == 'capsule' else 0)} 0 0"/></body>
+</body></worldbody></mujoco>""")
+
+
+def _lowest_point_height(kind: str, tilt: float) -> float:
+    """[m] How far the tilted link reaches below its centre (closed form)."""
+    if kind == "capsule":
+        return 0.04 * np.sin(tilt) + 0.005
+    return 0.04 * np.sin(tilt) + 0.005 * np.cos(tilt)
+
+
+@pytest.mark.parametrize(("kind", "tilt"), [("capsule", 0.05), ("capsule", 0.12),
+                                            ("box", 0.05), ("box", 0.3)])
+def test_a_tilted_link_touches_where_it_is_low_with_the_face_normal(kind: str,
+                                                                    tilt: float) -> None:
+    """Its raised end (2–12 mm up, inside the 5 mm margin or near it) gives no contact point,
+    and the normal is the object's top face normal, not the tilted link's."""
+    hand = _tilted_link(kind, tilt)
+    scene = Scene(hand, [CollisionPart(kind="box", size=(0.06, 0.06, 0.02))], object_name="slab")
+    gap = 0.0002
+    centre_height = 0.02 + gap + _lowest_point_height(kind, tilt)
+    scene.place(Pose(np.array([0.0, 0.0, 0.3])), np.array([centre_height - 0.3]))
+    contacts = scene.detect_contacts()
+    assert contacts, "the low end is 0.2 mm from the top face"
+    low_end_y = -0.04 * np.cos(tilt)  # the link's end that dips: −y for a positive tilt about x
+    for contact in contacts:
+        np.testing.assert_allclose(contact.normal, [0.0, 0.0, -1.0], atol=1e-6)
+        assert contact.point[2] == pytest.approx(0.02, abs=1e-4)  # on the top face
+        assert abs(contact.point[1] - low_end_y) < 0.006  # at the low end, not along the link

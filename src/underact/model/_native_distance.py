@@ -165,47 +165,125 @@ def merge_clusters(bodies: IntArray, points: FloatArray, normals: FloatArray, ga
 @njit(cache=True, error_model="numpy")
 def contact_points(geom: IntArray, dist: FloatArray, frame: FloatArray, pos: FloatArray,
                    object_geoms: BoolArray, body_of_geom: IntArray, pairs: IntArray,
-                   gaps: FloatArray, fromto: FloatArray
+                   gaps: FloatArray, fromto: FloatArray, patch_depth: float,
+                   geom_type: IntArray, geom_size: FloatArray, geom_xpos: FloatArray,
+                   geom_xmat: FloatArray
                    ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
     """The contact points of the touching pairs, before merging.
 
     MuJoCo's contacts (``geom`` (n, 2), ``dist`` (n,), ``frame`` (n, 9), ``pos`` (n, 3)) of the
     touching ``pairs`` (K, 2) (hand geom, part) give their points on the object surface,
-    ``pos + (dist/2) n``, with the normal n from the hand into the object (MuJoCo's points from
-    geom1 to geom2); a touching pair MuJoCo gave no point for contributes its nearest point on
-    the object (``fromto`` (K, 6), hand then object) when separated. Returns the hand bodies
-    (k,), points (k, 3) [m], normals (k, 3) and the pairs' exact gaps (k,) [m] (``gaps``).
+    ``pos + (dist/2) n``, with n MuJoCo's normal from the hand into the object (its frame
+    points from geom1 to geom2).
+
+    * MuJoCo reports every manifold point within the detection margin, so a link tilted on a
+      face has points millimetres off the object at its far end: a point is kept only when its
+      distance is within ``patch_depth`` [m] of its pair's nearest manifold point, and, on a
+      sphere, capsule, box or cylinder hand geom (``geom_type`` (ngeom,), ``geom_size``
+      (ngeom, 3), ``geom_xpos`` (ngeom, 3), ``geom_xmat`` (ngeom, 9)), when the point is within
+      ``2 patch_depth`` of that geom (exact; mesh manifold distances can be off by more).
+    * The normal of a separated pair (exact gap > 0) is the exact direction between its nearest
+      points (``fromto`` (K, 6), hand then object), for all its points: MuJoCo's manifold normal
+      can be a face normal of the link where a link edge touches an object face (for box–box,
+      the axis of least separation within the margin). A touching or penetrating pair keeps
+      MuJoCo's normal.
+    * A touching pair MuJoCo gave no point for contributes its nearest point on the object when
+      separated.
+
+    Returns the hand bodies (k,), points (k, 3) [m], normals (k, 3) and the pairs' exact gaps
+    (k,) [m] (``gaps``).
     """
     size = geom.shape[0] + pairs.shape[0]
     bodies = np.zeros(size, dtype=np.intp)
     points = np.zeros((size, 3))
     normals = np.zeros((size, 3))
     point_gaps = np.zeros(size)
+    pair_of = _pair_of_contacts(geom, object_geoms, pairs)
+    nearest = np.full(pairs.shape[0], np.inf)
+    for i in range(geom.shape[0]):
+        if pair_of[i] >= 0:
+            nearest[pair_of[i]] = min(nearest[pair_of[i]], dist[i])
+    exact = np.zeros((pairs.shape[0], 3))
+    separated = np.zeros(pairs.shape[0], dtype=np.bool_)
+    for k in range(pairs.shape[0]):
+        direction = fromto[k, 3:] - fromto[k, :3]
+        length = np.sqrt(np.sum(direction ** 2))
+        if gaps[k] > 0.0 and length >= 1e-12:
+            exact[k], separated[k] = direction / length, True
     covered = np.zeros(pairs.shape[0], dtype=np.bool_)
     count = 0
+    for i in range(geom.shape[0]):
+        k = pair_of[i]
+        if k < 0 or dist[i] > nearest[k] + patch_depth:
+            continue
+        sign = -1.0 if object_geoms[geom[i, 0]] else 1.0
+        for j in range(3):
+            points[count, j] = pos[i, j] + 0.5 * dist[i] * sign * frame[i, j]
+            normals[count, j] = exact[k, j] if separated[k] else sign * frame[i, j]
+        hand = pairs[k, 0]
+        off = _point_geom_distance(points[count], geom_type[hand], geom_size[hand],
+                                   geom_xpos[hand], geom_xmat[hand])
+        if off > 2.0 * patch_depth:  # a manifold point off the link (NaN: a mesh, kept)
+            continue
+        bodies[count], point_gaps[count] = body_of_geom[pairs[k, 0]], gaps[k]
+        covered[k] = True
+        count += 1
+    for k in range(pairs.shape[0]):
+        if covered[k] or not separated[k]:
+            continue
+        bodies[count], point_gaps[count] = body_of_geom[pairs[k, 0]], gaps[k]
+        points[count] = fromto[k, 3:]
+        normals[count] = exact[k]
+        count += 1
+    return bodies[:count], points[:count], normals[:count], point_gaps[:count]
+
+
+_SPHERE, _CAPSULE, _CYLINDER, _BOX = (int(mujoco.mjtGeom.mjGEOM_SPHERE),
+                                     int(mujoco.mjtGeom.mjGEOM_CAPSULE),
+                                     int(mujoco.mjtGeom.mjGEOM_CYLINDER),
+                                     int(mujoco.mjtGeom.mjGEOM_BOX))
+
+
+@njit(cache=True)
+def _point_geom_distance(point: FloatArray, kind: int, size: FloatArray, xpos: FloatArray,
+                         xmat: FloatArray) -> float:
+    """[m] Unsigned distance from ``point`` (3,) to a sphere, capsule, cylinder or box geom.
+
+    0 inside; NaN for other geom types. ``xmat`` (9,) row-major, geom frame to world.
+    """
+    local = np.zeros(3)
+    for r in range(3):
+        for c in range(3):
+            local[c] += xmat[3 * r + c] * (point[r] - xpos[r])
+    if kind == _SPHERE:
+        return max(0.0, np.sqrt(np.sum(local ** 2)) - size[0])
+    if kind == _CAPSULE:
+        z = min(max(local[2], -size[1]), size[1])
+        return max(0.0, np.sqrt(local[0] ** 2 + local[1] ** 2 + (local[2] - z) ** 2) - size[0])
+    if kind == _CYLINDER:
+        radial = max(0.0, np.sqrt(local[0] ** 2 + local[1] ** 2) - size[0])
+        axial = max(0.0, abs(local[2]) - size[1])
+        return np.sqrt(radial ** 2 + axial ** 2)
+    if kind == _BOX:
+        outside = 0.0
+        for j in range(3):
+            outside += max(0.0, abs(local[j]) - size[j]) ** 2
+        return np.sqrt(outside)
+    return np.nan
+
+
+@njit(cache=True)
+def _pair_of_contacts(geom: IntArray, object_geoms: BoolArray, pairs: IntArray) -> IntArray:
+    """Per MuJoCo contact, the index of its (hand geom, part) pair in ``pairs`` (−1: none)."""
+    pair_of = np.full(geom.shape[0], -1, dtype=np.intp)
     for i in range(geom.shape[0]):
         flip = object_geoms[geom[i, 0]]
         hand, part = (geom[i, 1], geom[i, 0]) if flip else (geom[i, 0], geom[i, 1])
         for k in range(pairs.shape[0]):
             if pairs[k, 0] == hand and pairs[k, 1] == part:
-                sign = -1.0 if flip else 1.0
-                for j in range(3):
-                    normals[count, j] = sign * frame[i, j]
-                    points[count, j] = pos[i, j] + 0.5 * dist[i] * normals[count, j]
-                bodies[count], point_gaps[count] = body_of_geom[hand], gaps[k]
-                covered[k] = True
-                count += 1
+                pair_of[i] = k
                 break
-    for k in range(pairs.shape[0]):
-        direction = fromto[k, 3:] - fromto[k, :3]
-        length = np.sqrt(np.sum(direction ** 2))
-        if covered[k] or gaps[k] <= 0.0 or length < 1e-12:
-            continue
-        bodies[count], point_gaps[count] = body_of_geom[pairs[k, 0]], gaps[k]
-        points[count] = fromto[k, 3:]
-        normals[count] = direction / length
-        count += 1
-    return bodies[:count], points[:count], normals[:count], point_gaps[:count]
+    return pair_of
 
 
 @dataclass(frozen=True, slots=True)

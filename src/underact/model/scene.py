@@ -24,11 +24,18 @@ Contacts
 --------
 MuJoCo reports a contact for each hand–object geom pair closer than the detection margin
 (:attr:`Scene.margin`, default 5 mm, set on the object geoms). :meth:`Scene.detect_contacts`
-keeps those with signed distance ≤ ``touch_distance`` (default 0.5 mm; negative distance is
-penetration), takes the point on the object surface ``p = p_mid + (d/2) n`` and the normal
-``n`` **from the hand into the object** (MuJoCo's frame normal points from geom1 to geom2;
-flipped when the object geom is geom1), and merges contacts of one hand body whose points are
-within ``merge_distance`` (default 2 mm) into one (mean point, normalised mean normal).
+keeps the pairs whose exact signed distance is ≤ ``touch_distance`` (default 0.5 mm; negative
+distance is penetration) and, of their manifold points, those within ``touch_distance`` of the
+pair's nearest point and (for sphere, capsule, box and cylinder hand geoms, exactly) within
+``2 touch_distance`` of the hand geom: MuJoCo reports a patch point wherever the pair is within
+the margin, so a link tilted on a face would otherwise push on the object from millimetres
+away. Each point is taken on the object surface, ``p = p_mid + (d/2) n``, with the normal ``n``
+**from the hand into the object**: for a separated pair the exact direction between its nearest
+points (where a link edge or corner meets an object face that is the face's normal, which
+MuJoCo's box–box manifold can get wrong by the link's tilt), else MuJoCo's frame normal (from
+geom1 to geom2; flipped when the object geom is geom1). Contacts of one hand body whose points
+are within ``merge_distance`` (default 2 mm) merge into one (mean point, normalised mean
+normal).
 """
 
 from __future__ import annotations
@@ -308,7 +315,9 @@ class Scene:
             np.asarray(contact.dist[:count], dtype=float),
             np.asarray(contact.frame[:count], dtype=float).reshape(count, 9),
             np.asarray(contact.pos[:count], dtype=float).reshape(count, 3),
-            self.object_geoms, self._body_of_geom, pairs, gaps, fromto)
+            self.object_geoms, self._body_of_geom, pairs, gaps, fromto, float(touch_distance),
+            model.geom_type.astype(np.intp), model.geom_size, data.geom_xpos,
+            data.geom_xmat)
         if not bodies.size:
             return []
         return _merge(bodies, points, normals, point_gaps, merge_distance, self.body_names)
