@@ -309,3 +309,29 @@ def test_a_tilted_link_touches_where_it_is_low_with_the_face_normal(kind: str,
         np.testing.assert_allclose(contact.normal, [0.0, 0.0, -1.0], atol=1e-6)
         assert contact.point[2] == pytest.approx(0.02, abs=1e-4)  # on the top face
         assert abs(contact.point[1] - low_end_y) < 0.006  # at the low end, not along the link
+
+
+@pytest.mark.parametrize(("kind", "size", "local", "expected"), [
+    ("sphere", (0.01, 0, 0), (0.0, 0.03, 0.04), 0.04),
+    ("capsule", (0.005, 0.02, 0), (0.0, 0.0, 0.025), 0.0),  # inside the end cap
+    ("capsule", (0.005, 0.02, 0), (0.03, 0.04, 0.01), 0.045),  # beside the segment
+    ("capsule", (0.005, 0.02, 0), (0.0, 0.0, 0.03), 0.005),  # beyond the end cap
+    ("cylinder", (0.01, 0.02, 0), (0.013, 0.0, 0.024), 0.005),  # off the rim: 3-4-5
+    ("box", (0.01, 0.02, 0.03), (0.013, 0.024, 0.0), 0.005),  # off an edge: 3-4-5
+    ("box", (0.01, 0.02, 0.03), (0.0, 0.0, 0.01), 0.0),
+])
+def test_point_to_geom_distance_in_closed_form(kind: str, size: tuple[float, ...],
+                                               local: tuple[float, ...], expected: float) -> None:
+    import mujoco
+
+    from underact.model._native_distance import _point_geom_distance
+
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, np.array([np.cos(0.3), 0.0, np.sin(0.3), 0.0]))
+    centre = np.array([0.1, -0.2, 0.3])
+    point = centre + rotation.reshape(3, 3) @ np.array(local)  # the geom frame, posed
+    kinds = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+             "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX}
+    distance = _point_geom_distance(point, int(kinds[kind]), np.array(size, dtype=float),
+                                    centre, rotation)
+    assert distance == pytest.approx(expected, abs=1e-12)

@@ -256,20 +256,21 @@ def _point_geom_distance(point: FloatArray, kind: int, size: FloatArray, xpos: F
         for c in range(3):
             local[c] += xmat[3 * r + c] * (point[r] - xpos[r])
     if kind == _SPHERE:
-        return max(0.0, np.sqrt(np.sum(local ** 2)) - size[0])
+        return float(max(0.0, np.sqrt(np.sum(local ** 2)) - size[0]))
     if kind == _CAPSULE:
         z = min(max(local[2], -size[1]), size[1])
-        return max(0.0, np.sqrt(local[0] ** 2 + local[1] ** 2 + (local[2] - z) ** 2) - size[0])
+        return float(max(0.0, np.sqrt(local[0] ** 2 + local[1] ** 2 + (local[2] - z) ** 2)
+                         - size[0]))
     if kind == _CYLINDER:
         radial = max(0.0, np.sqrt(local[0] ** 2 + local[1] ** 2) - size[0])
         axial = max(0.0, abs(local[2]) - size[1])
-        return np.sqrt(radial ** 2 + axial ** 2)
+        return float(np.sqrt(radial ** 2 + axial ** 2))
     if kind == _BOX:
         outside = 0.0
         for j in range(3):
             outside += max(0.0, abs(local[j]) - size[j]) ** 2
-        return np.sqrt(outside)
-    return np.nan
+        return float(np.sqrt(outside))
+    return float(np.nan)
 
 
 @njit(cache=True)
