@@ -23,7 +23,8 @@ class Tolerances:
         A feasible grasp is ``stable`` when its residual object wrench norm
         ``sqrt(|f|² + |τ/ρ|²)`` [N] is at most ``stable_wrench_rel × actuation_scale`` [N],
         otherwise ``unbalanced``. The actuation scale is defined in
-        :mod:`underact.analysis.problem` (sum of tendon forces plus spring torques over ρ).
+        :mod:`underact.analysis.problem` (sum of tendon forces plus spring torques over ρ;
+        for ``TensionBounds``, the tensions the solution applies: :mod:`underact.analysis.result`).
     feasibility_rel
         Joint equilibrium holds when each row residual [N·m or N] is at most
         ``feasibility_rel × actuation_scale × ℓ_j`` with ℓ_j = ρ for hinges, 1 m for slides.

@@ -115,3 +115,24 @@ def test_rigid_motion_of_the_whole_grasp_changes_nothing(grasp_index):
                                    atol=1e-7)
         if a.verdict is Verdict.UNBALANCED and len(grasp.contacts) == 2:  # forces determined
             np.testing.assert_allclose(b.normal_forces, a.normal_forces, rtol=1e-5, atol=1e-8)
+
+
+@pytest.mark.parametrize("upper", [None, 1e2, 1e4, 1e7])
+def test_a_loose_upper_tension_bound_does_not_change_the_verdict(upper: float | None) -> None:
+    """Once the bound exceeds the tensions the solution applies, it is not active: the verdict
+    and the residual must be those of no upper bound (before, F counted the bound, and 1e7 N
+    called a 1.3 N residual at 5.6 N of tension stable)."""
+    import underact
+
+    hand, grasps = underact.load_demo()
+    pinch = next(g for g in grasps if g.id == "fingertip_pinch")
+    bounds = underact.TensionBounds() if upper is None else underact.TensionBounds(
+        upper={"hand": upper})
+    result = underact.analyze_grasp(hand, pinch, actuation=bounds)
+    reference = underact.analyze_grasp(hand, pinch, actuation=underact.TensionBounds())
+    assert np.max(result.tendon_tensions) < 1e2  # the bound is slack in every case
+    assert result.residual_norm == pytest.approx(reference.residual_norm, rel=1e-6)
+    assert result.verdict is reference.verdict
+    applied = float(np.sum(result.tendon_tensions))
+    if result.residual_norm > 1e-3 * applied:  # far above 1e-6 × any F the tensions imply
+        assert result.verdict is underact.Verdict.UNBALANCED

@@ -24,6 +24,8 @@ Scaling. The actuation scale F [N] is ``Σ_t δ_t + Σ_j |τ_spring,j|/ℓ_j`` w
 (``TotalTension``), or by the finite upper bounds, else the lower bounds (``TensionBounds``);
 ℓ_j = ρ for hinges and 1 m for slides. Joint rows are divided by ``ℓ_j F``, the other rows and
 the objective by F, so every tolerance in :class:`~underact.tolerances.Tolerances` is relative.
+(The verdict of a ``TensionBounds`` grasp is judged against F with the tensions its solution
+applies in place of the bounds': :mod:`underact.analysis.result`.)
 """
 
 from __future__ import annotations
@@ -80,6 +82,8 @@ class EquilibriumProblem:
         ``"given"``, ``"total"`` or ``"bounds"``.
     actuation_scale
         F [N], see the module docstring.
+    tension_scale
+        [N], the tendon-tension part of F (the rest is the springs').
     joint_row_length
         (nv,) float, ℓ_j [m]: ρ for hinges, 1 for slides.
     layout
@@ -111,6 +115,7 @@ class EquilibriumProblem:
     qp: NonnegativeQP
     mode: str
     actuation_scale: float
+    tension_scale: float
     joint_row_length: FloatArray
     layout: VariableLayout
     actuator_offset: FloatArray
@@ -549,6 +554,7 @@ def _problems(parts: Sequence[_GraspPart], qp: QPBatch, maps: ContactMaps,
     contact_start, generator_start, scale, row_length = starts
     contact_at, generator_at = contact_start.tolist(), generator_start.tolist()
     limit_at, scales = limits.start.tolist(), scale.tolist()  # Python ints: cheap per grasp
+    tension_scales = np.broadcast_to(blocks.tension_scale, (len(parts),)).tolist()
     joint_names, tendon_names, actuator_names = context.names
     layouts: dict[tuple[int, int], VariableLayout] = {}  # frozen: grasps of equal sizes share
     problems = []
@@ -560,7 +566,7 @@ def _problems(parts: Sequence[_GraspPart], qp: QPBatch, maps: ContactMaps,
         g0, g1, r0, r1 = generator_at[b], generator_at[b + 1], limit_at[b], limit_at[b + 1]
         problems.append(_new_problem(
             grasp_id=part.id, qp=qp.problems[b], mode=blocks.mode, actuation_scale=scales[b],
-            joint_row_length=row_length[b], layout=own,
+            tension_scale=tension_scales[b], joint_row_length=row_length[b], layout=own,
             actuator_offset=blocks.offset[b] if blocks.offset.ndim == 2 else blocks.offset,
             tendon_ratio=context.tendon_ratio, limit_joint=limits.joint[r0:r1],
             limit_sign=limits.sign[r0:r1], generators=maps.generators[g0:g1],

@@ -7,6 +7,9 @@ Verdict rules (DESIGN.md):
 * ``unbalanced``: feasible, residual object wrench norm above
   ``stable_wrench_rel × actuation_scale``;
 * ``stable``: feasible, residual at or below it;
+* for ``TensionBounds``, whose F counts the bounds, the threshold's F counts the tendon tensions
+  the solution applies instead (the springs' part unchanged): a loose upper bound (1e7 N) must
+  not call a 1 N residual at 5 N of tension stable, nor a tight lower bound make it stricter;
 * ``indeterminate``: the solver did not answer (never turned into one of the above).
 """
 
@@ -245,11 +248,12 @@ def build_batch_results(batch: EquilibriumBatch,
     statuses = [report.status for report in solution.reports]
     contacts = _ContactOutcome.of(batch, solution.x)
     tolerances = batch.problems[0].tolerances
-    stable = (contacts.wrench_norm <= tolerances.stable_wrench_rel * batch.actuation_scale)
+    actuators, tendons, limits = _actuation_outcome(batch, solution.x)
+    stable = (contacts.wrench_norm
+              <= tolerances.stable_wrench_rel * _verdict_scale(batch, tendons))
     verdicts = [(Verdict.STABLE if calm else Verdict.UNBALANCED) if status is _OPTIMAL
                 else Verdict.SLIP if status is _INFEASIBLE else Verdict.INDETERMINATE
                 for status, calm in zip(statuses, stable.tolist(), strict=True)]
-    actuators, tendons, limits = _actuation_outcome(batch, solution.x)
     starts, norms = contacts.contact_start.tolist(), contacts.wrench_norm.tolist()
     results = []
     # list(array) makes the row views at C speed: grasp b's rows are 1-D views of batch arrays
@@ -272,6 +276,20 @@ def build_batch_results(batch: EquilibriumBatch,
             infeasibility_margin=margins[b], certified_force_bound=bounds[b], x=x[:n],
             multipliers=nu, certificate=y, problem=problem))
     return results
+
+
+def _verdict_scale(batch: EquilibriumBatch, tendons: FloatArray) -> FloatArray:
+    """(B,) [N]: F, with the solution's tendon tensions for ``TensionBounds`` (module docstring).
+
+    ``tendons`` (B, n_tendon) [N]; NaN rows (no forces) keep F.
+    """
+    bounded = np.array([problem.mode == "bounds" for problem in batch.problems])
+    if not bounded.any():
+        return batch.actuation_scale
+    prior = np.array([problem.tension_scale for problem in batch.problems])
+    applied = np.sum(np.abs(tendons), axis=1)
+    return np.where(bounded & np.isfinite(applied), batch.actuation_scale - prior + applied,
+                    batch.actuation_scale)
 
 
 _OPTIMAL, _INFEASIBLE = SolverStatus.OPTIMAL, SolverStatus.INFEASIBLE
