@@ -183,3 +183,16 @@ def test_each_blocks_first_touches_are_computed_once_per_search(
     assert sorted(blocks) == [(o, b) for o in range(2) for b in ((0, 1, 2), (3,))]
     assert run.result.evaluations == reference[0].result.evaluations >= 3
     assert rows == reference[1]
+
+
+@pytest.mark.parametrize("change", [{"max_evaluations": BUDGET + 3}, {"method": "anneal"},
+                                    {"options": {"initial_step": 0.1}}])
+def test_a_search_run_on_a_store_of_another_search_is_refused(
+        spec: SweepSpec, tmp_path: Path, change: dict[str, Any]) -> None:
+    """Before, the store recorded one search and then held another's designs."""
+    settings: dict[str, Any] = {"method": METHOD, "seed": SEED, "max_evaluations": BUDGET}
+    with open_search_store(spec, tmp_path / "s.sqlite", resume=False, **settings) as store, \
+            open_executor(workers=1) as executor:
+        with pytest.raises(InputError, match="records another search"):
+            run_search(spec, store, spec_pool(spec), executor=executor, **(settings | change))
+        assert list(store.iter_rows()) == []

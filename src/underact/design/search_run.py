@@ -105,13 +105,19 @@ def open_search_store(spec: SweepSpec, path: Path, *, method: str, seed: int,
     check_search(method, len(spec.grid), max_evaluations=max_evaluations, seed=seed,
                  options=options)
     check_designs(spec)
-    inputs = {**spec.inputs(), "search": {
-        "method": method, "seed": int(seed) if method == "anneal" else None,  # else unused
-        "max_evaluations": int(max_evaluations),
-        "options": dict(sorted((options or {}).items()))}}
+    inputs = _search_inputs(spec, method, seed, max_evaluations, options)
     columns = [Column(name, kind) for name, kind in result_columns(spec)]  # type: ignore[arg-type]
     return SweepStore.open(path, run_hash=inputs_hash(inputs), inputs=inputs, columns=columns,
                            resume=resume)
+
+
+def _search_inputs(spec: SweepSpec, method: str, seed: int, max_evaluations: int,
+                   options: Mapping[str, float] | None) -> dict[str, Any]:
+    """What a search store records and hashes (:func:`open_search_store`)."""
+    return {**spec.inputs(), "search": {
+        "method": method, "seed": int(seed) if method == "anneal" else None,  # else unused
+        "max_evaluations": int(max_evaluations),
+        "options": dict(sorted((options or {}).items()))}}
 
 
 class SweepObjective:
@@ -267,7 +273,18 @@ def run_search(spec: SweepSpec, store: SweepStore, pool: ApproachPool, *, execut
     comes from :func:`open_search_store` with the same method, seed, budget and options; what
     it holds is read back, not recomputed (module docstring). ``progress`` and ``on_batch``:
     as for :class:`SweepObjective`.
+
+    Raises
+    ------
+    InputError
+        ``store`` records another search (spec, method, seed, budget or options): its rows
+        would not be this search's.
     """
+    if inputs_hash(_search_inputs(spec, method, seed, max_evaluations, options)) != store.run_hash:
+        recorded = store.inputs.get("search", {})
+        raise InputError(f"{store.path}: the store records another search ({recorded}); open "
+                         "it with open_search_store() with the spec, method, seed, budget and "
+                         "options given here")
     start = time.perf_counter()
     settings: dict[str, Any] = dict(options or {})
     objective = SweepObjective(spec, store, pool, executor=executor, progress=progress,

@@ -37,7 +37,7 @@ from underact.design.sweep import (
 from underact.model.pose import Pose
 from underact.typed import FloatArray, IntArray
 
-__all__ = ["SweepRun", "SweepScores", "open_sweep_store", "run_sweep", "score_sweep"]
+__all__ = ["SweepRun", "SweepScores", "open_sweep_store", "run_sweep", "score_sweep", "spec_pool"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
