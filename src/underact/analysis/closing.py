@@ -290,6 +290,13 @@ class TendonClosing:
     slipped: bool
     max_unbalanced: float
 
+    def __repr__(self) -> str:
+        """One line: final verdict, events, contacts (the trace and analyses are attributes)."""
+        verdict = "touching nothing" if self.final is None else self.final.verdict.value
+        return (f"TendonClosing({verdict}, stable_throughout={self.stable_throughout}, "
+                f"slipped={self.slipped}, {len(self.event_results)} analysed events, "
+                f"max_unbalanced={self.max_unbalanced:.3g} N)")
+
     @property
     def verdict(self) -> Verdict | None:
         """The final verdict; None when nothing touches at the end."""

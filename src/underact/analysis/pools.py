@@ -141,6 +141,13 @@ class PoolResult:
     stats: dict[str, PoolStats]
     seconds: float
 
+    def __repr__(self) -> str:
+        """One line: grasps per object and the time (the grasps are an attribute)."""
+        per_object = ", ".join(f"{name}: {sum(g.object.name == name for g in self.grasps)}"
+                               for name in self.objects)
+        return (f"PoolResult({len(self.grasps)} grasps ({per_object}) in "
+                f"{self.seconds:.3g} s)")
+
 
 @dataclass(frozen=True, slots=True)
 class _Task:

@@ -166,6 +166,17 @@ class EquilibriumResult:
     certificate: FloatArray
     problem: EquilibriumProblem
 
+    def __repr__(self) -> str:
+        """One line: id, verdict, residual, forces, solver (a notebook shows lists of these)."""
+        tensions = ", ".join(f"{name}={value:.4g}" for name, value in
+                             zip(self.tendon_names, self.tendon_tensions.tolist(), strict=True))
+        forces = (f"residual {self.residual_norm:.3g} N of F = {self.actuation_scale:.3g} N, "
+                  f"Σ normal {float(np.sum(self.normal_forces)):.4g} N, "
+                  if self.is_feasible else "")
+        return (f"EquilibriumResult({self.grasp_id!r}: {self.verdict.value}, {forces}"
+                f"{len(self.contact_bodies)} contacts, tensions [{tensions}] N, "
+                f"{self.solver.backend} {self.solver.status.value})")
+
     @property
     def is_stable(self) -> bool:
         """True when the verdict is ``stable``."""
