@@ -96,7 +96,7 @@ def planted_instance(rng: np.random.Generator, *, fingers: int, links: int, extr
                                        base_pose=grasp.base_pose,
                                        contact_bodies=[c.body for c in grasp.contacts],
                                        contact_points=grasp.contact_points, limit_tolerance=0.0)
-        frames = compute_contact_frames(grasp.contact_normals)
+        frames = compute_contact_frames(grasp.contact_normals, grasp.base_pose.rotation)
         generators, index = build_contact_generators(
             frames, np.array([c.mu for c in grasp.contacts]),
             np.array([c.torsional_mu for c in grasp.contacts]), num_edges=8)

@@ -19,6 +19,21 @@ def unit_vectors(rng, k):
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
+def test_frames_turn_with_their_reference_axes(rng):
+    """Frames from axes R are R times the world-axis frames of the normals seen in R."""
+    from underact.model.pose import quaternion_to_matrix
+
+    normals = unit_vectors(rng, 50)
+    for _ in range(5):
+        q = rng.normal(size=4)
+        rotation = quaternion_to_matrix(q / np.linalg.norm(q))
+        turned = compute_contact_frames(normals, rotation)
+        local = compute_contact_frames(normals @ rotation)  # rows: Rᵀ n
+        np.testing.assert_allclose(turned, rotation @ local, atol=1e-12)
+    np.testing.assert_array_equal(compute_contact_frames(normals, np.eye(3)),
+                                  compute_contact_frames(normals))
+
+
 def test_frames_are_right_handed_orthonormal_with_n_first(rng):
     normals = np.vstack((unit_vectors(rng, 200), np.eye(3), -np.eye(3)))
     frames = compute_contact_frames(normals)

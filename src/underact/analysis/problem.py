@@ -333,17 +333,22 @@ def assemble_equilibrium_problem(
     actuation: ActuationMode,
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
+    base_rotation: FloatArray | None = None,
 ) -> EquilibriumProblem:
     """Assemble one QP from posture quantities (no MuJoCo call), e.g. from a closing simulator.
 
     Parameters are those of :class:`EquilibriumProblem`; ``kinematics`` comes from
-    :meth:`Hand.compute_kinematics`; ``names`` is (joint, tendon, actuator) names.
+    :meth:`Hand.compute_kinematics`; ``names`` is (joint, tendon, actuator) names;
+    ``base_rotation`` (3, 3) is the hand base's rotation, the frame the friction polygons'
+    tangents are chosen in (None: the world's; a grasp's analysis uses its base pose).
     """
     joint_names, tendon_names, actuator_names = (tuple(n) for n in names)
     part = _GraspPart(grasp_id, tuple(contact_bodies), np.asarray(contact_points, dtype=float),
                       np.asarray(contact_normals, dtype=float), np.asarray(mu, dtype=float),
                       np.asarray(torsional_mu, dtype=float),
-                      np.asarray(object_center, dtype=float), float(rho))
+                      np.asarray(object_center, dtype=float), float(rho),
+                      np.eye(3) if base_rotation is None
+                      else np.asarray(base_rotation, dtype=float))
     blocks = build_actuation_blocks(actuation, actuator_names, tendon_ratio)
     context = _HandContext(np.asarray(is_slide, dtype=bool), tendon_ratio,
                            (joint_names, tendon_names, actuator_names), tolerances)
@@ -375,13 +380,14 @@ class _GraspPart(NamedTuple):
     torsional_mu: FloatArray
     center: FloatArray
     rho: float
+    base_rotation: FloatArray  # (3, 3): the frame the cone tangents are chosen in
 
     @classmethod
     def of(cls, grasp: Grasp) -> _GraspPart:
         obj = grasp.object
         return cls(grasp.id, grasp.contact_bodies, grasp.contact_points,
                    grasp.contact_normals, grasp.contact_mu, grasp.contact_torsional_mu,
-                   obj.center_of_mass, obj.rho)
+                   obj.center_of_mass, obj.rho, grasp.base_pose.rotation)
 
 
 def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
@@ -401,7 +407,8 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
         torsional_mu=np.concatenate([p.torsional_mu for p in parts]),
         jacobians=kinematics.contact_jacobians,
         object_centers=np.repeat(centers, counts, axis=0), rhos=np.repeat(rhos, counts),
-        num_edges=friction_edges)
+        num_edges=friction_edges,
+        tangent_axes=np.repeat(np.array([p.base_rotation for p in parts]), counts, axis=0))
     spring = kinematics.spring_torque  # (B, nv)
     row_length = np.where(context.is_slide[None, :], 1.0, rhos[:, None])  # (B, nv)
     _reject_trivial(parts, blocks, spring)

@@ -54,7 +54,8 @@ def grasp_maps(hand: Hand, grasps: Sequence[Grasp], *, friction_edges: int = 8
         torsional_mu=np.concatenate([g.contact_torsional_mu for g in grasps]),
         jacobians=kinematics.contact_jacobians,
         object_centers=np.repeat([g.object.center_of_mass for g in grasps], counts, axis=0),
-        rhos=np.repeat([g.object.rho for g in grasps], counts), num_edges=friction_edges)
+        rhos=np.repeat([g.object.rho for g in grasps], counts), num_edges=friction_edges,
+        tangent_axes=np.repeat([g.base_pose.rotation for g in grasps], counts, axis=0))
     starts = np.searchsorted(maps.contact_index, np.cumsum([0, *counts])).tolist()
     return [GraspMaps(q[j], kinematics.tendon_jacobian[j],
                       maps.hand_map[:, starts[j]:starts[j + 1]],

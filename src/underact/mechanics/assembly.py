@@ -49,7 +49,7 @@ class ContactMaps:
 def build_contact_maps(*, normals: FloatArray, points: FloatArray, mu: FloatArray,
                        torsional_mu: FloatArray, jacobians: FloatArray,
                        object_centers: FloatArray, rhos: FloatArray,
-                       num_edges: int) -> ContactMaps:
+                       num_edges: int, tangent_axes: FloatArray | None = None) -> ContactMaps:
     """Frames, linearised cones (eq 1–2), grasp map G and hand map ``J_cᵀ D`` (eq 3–4).
 
     Parameters
@@ -66,8 +66,11 @@ def build_contact_maps(*, normals: FloatArray, points: FloatArray, mu: FloatArra
         (k,) float, [m]: torque scaling length of each contact's object.
     num_edges
         Friction polygon edges.
+    tangent_axes
+        (k, 3, 3) float, world: each contact's reference frame for its tangents (the hand base
+        frame of its grasp); None: the world axes (:func:`compute_contact_frames`).
     """
-    frames = compute_contact_frames(normals)
+    frames = compute_contact_frames(normals, tangent_axes)
     candidates, keep = build_generator_candidates(frames, mu, torsional_mu,
                                                   num_edges=num_edges)
     k, width, _ = candidates.shape

@@ -1,9 +1,12 @@
 """Contact frames: an orthonormal basis (n, t1, t2) per contact, world frame.
 
 Tangent convention (deterministic, documented because cone edges are placed relative to it):
-``t1 = normalise(e × n)`` where e is the world axis least aligned with n (lowest index on ties),
-and ``t2 = n × t1``. So (n, t1, t2) is right-handed and, for a normal in the world x–z plane,
-t1 lies in that plane.
+``t1 = normalise(e × n)`` where e is the axis of a reference frame least aligned with n (lowest
+index on ties), and ``t2 = n × t1``. So (n, t1, t2) is right-handed and, for a normal in the
+reference x–z plane, t1 lies in that plane. The reference frame is the world unless ``axes``
+is given; the analysis gives each grasp's hand base frame, so that a rotation of the whole
+scene (base pose, contacts, object) rotates every friction polygon with it and changes no
+verdict.
 """
 
 from __future__ import annotations
@@ -17,13 +20,16 @@ from underact.typed import FloatArray
 __all__ = ["compute_contact_frames"]
 
 
-def compute_contact_frames(normals: FloatArray) -> FloatArray:
+def compute_contact_frames(normals: FloatArray, axes: FloatArray | None = None) -> FloatArray:
     """Contact frames for unit normals.
 
     Parameters
     ----------
     normals
         (k, 3) float, unit, world frame, hand → object.
+    axes
+        (3, 3) or (k, 3, 3) float, rotation(s) whose columns are the reference axes e is chosen
+        from, world frame (``Pose.rotation`` of the hand base); None: the world axes.
 
     Returns
     -------
@@ -42,8 +48,13 @@ def compute_contact_frames(normals: FloatArray) -> FloatArray:
     length = np.sqrt(np.einsum("ki,ki->k", n, n))
     if not np.all(np.abs(length - 1.0) <= 1e-6):  # also false for NaN
         raise GeometryError("contact normals must be finite unit vectors")
-    e = np.zeros_like(n)
-    e[np.arange(len(n)), np.argmin(np.abs(n), axis=1)] = 1.0
+    if axes is None:
+        e = np.zeros_like(n)
+        e[np.arange(len(n)), np.argmin(np.abs(n), axis=1)] = 1.0
+    else:
+        rotation = np.broadcast_to(np.asarray(axes, dtype=float), (len(n), 3, 3))
+        local = np.einsum("kji,kj->ki", rotation, n)  # Rᵀ n: the normal in the reference frame
+        e = rotation[np.arange(len(n)), :, np.argmin(np.abs(local), axis=1)]
     t1 = cross(e, n)
     t1 /= np.sqrt(np.einsum("ki,ki->k", t1, t1))[:, None]
     return np.stack((n, t1, cross(n, t1)), axis=2)

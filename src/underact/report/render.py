@@ -276,7 +276,7 @@ def compute_cone_edges(grasp: Grasp, *, length: float, num_edges: int = 8) -> Fl
 
     ``t_ik = cos φ_k t1 + sin φ_k t2``, ``φ_k = 2πk/m``, the analysis' tangents; the apex is p_i.
     """
-    frames = compute_contact_frames(grasp.contact_normals)
+    frames = compute_contact_frames(grasp.contact_normals, grasp.base_pose.rotation)
     phi = 2.0 * np.pi * np.arange(num_edges) / num_edges
     tangents = (np.cos(phi)[None, :, None] * frames[:, None, :, 1]
                 + np.sin(phi)[None, :, None] * frames[:, None, :, 2])
