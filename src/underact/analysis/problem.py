@@ -46,6 +46,11 @@ from underact.exceptions import ProblemDefinitionError
 from underact.mechanics import ContactMaps, build_contact_maps
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand, HandKinematics, KinematicsBatch
+from underact.model.pose import (
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+    quaternions_to_matrices,
+)
 from underact.solvers.base import NonnegativeQP
 from underact.solvers.batch import QPBatch, make_trusted_constructor
 from underact.tolerances import DEFAULT_TOLERANCES, Tolerances
@@ -347,8 +352,8 @@ def assemble_equilibrium_problem(
                       np.asarray(contact_normals, dtype=float), np.asarray(mu, dtype=float),
                       np.asarray(torsional_mu, dtype=float),
                       np.asarray(object_center, dtype=float), float(rho),
-                      np.eye(3) if base_rotation is None
-                      else np.asarray(base_rotation, dtype=float))
+                      np.array([1.0, 0.0, 0.0, 0.0]) if base_rotation is None
+                      else matrix_to_quaternion(base_rotation))
     blocks = build_actuation_blocks(actuation, actuator_names, tendon_ratio)
     context = _HandContext(np.asarray(is_slide, dtype=bool), tendon_ratio,
                            (joint_names, tendon_names, actuator_names), tolerances)
@@ -380,14 +385,14 @@ class _GraspPart(NamedTuple):
     torsional_mu: FloatArray
     center: FloatArray
     rho: float
-    base_rotation: FloatArray  # (3, 3): the frame the cone tangents are chosen in
+    base_quaternion: FloatArray  # (4,): the hand base, the frame cone tangents are chosen in
 
     @classmethod
     def of(cls, grasp: Grasp) -> _GraspPart:
         obj = grasp.object
         return cls(grasp.id, grasp.contact_bodies, grasp.contact_points,
                    grasp.contact_normals, grasp.contact_mu, grasp.contact_torsional_mu,
-                   obj.center_of_mass, obj.rho, grasp.base_pose.rotation)
+                   obj.center_of_mass, obj.rho, grasp.base_pose.quaternion)
 
 
 def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
@@ -408,7 +413,7 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
         jacobians=kinematics.contact_jacobians,
         object_centers=np.repeat(centers, counts, axis=0), rhos=np.repeat(rhos, counts),
         num_edges=friction_edges,
-        tangent_axes=np.repeat(np.array([p.base_rotation for p in parts]), counts, axis=0))
+        tangent_axes=_tangent_axes(parts, counts))
     spring = kinematics.spring_torque  # (B, nv)
     row_length = np.where(context.is_slide[None, :], 1.0, rhos[:, None])  # (B, nv)
     _reject_trivial(parts, blocks, spring)
@@ -454,6 +459,14 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
                             rhos=rhos,
                             actuation_scale=scale, limit_joint=limits.joint,
                             limit_sign=limits.sign)
+
+
+def _tangent_axes(parts: Sequence[_GraspPart], counts: IntArray) -> FloatArray:
+    """(3, 3) for one grasp, else (k, 3, 3): each contact's hand base rotation."""
+    if len(parts) == 1:
+        return quaternion_to_matrix(parts[0].base_quaternion)
+    rotations = quaternions_to_matrices(np.array([p.base_quaternion for p in parts]))
+    return np.repeat(rotations, counts, axis=0)
 
 
 def _reject_trivial(parts: Sequence[_GraspPart], blocks: ActuationBlocks,

@@ -294,12 +294,11 @@ def _verdict_scale(batch: EquilibriumBatch, tendons: FloatArray) -> FloatArray:
 
     ``tendons`` (B, n_tendon) [N]; NaN rows (no forces) keep F.
     """
-    bounded = np.array([problem.mode == "bounds" for problem in batch.problems])
-    if not bounded.any():
+    if batch.problems[0].mode != "bounds":  # one mode per batch (one ActuationBlocks)
         return batch.actuation_scale
     prior = np.array([problem.tension_scale for problem in batch.problems])
     applied = np.sum(np.abs(tendons), axis=1)
-    return np.where(bounded & np.isfinite(applied), batch.actuation_scale - prior + applied,
+    return np.where(np.isfinite(applied), batch.actuation_scale - prior + applied,
                     batch.actuation_scale)
 
 

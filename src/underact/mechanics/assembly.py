@@ -67,8 +67,9 @@ def build_contact_maps(*, normals: FloatArray, points: FloatArray, mu: FloatArra
     num_edges
         Friction polygon edges.
     tangent_axes
-        (k, 3, 3) float, world: each contact's reference frame for its tangents (the hand base
-        frame of its grasp); None: the world axes (:func:`compute_contact_frames`).
+        (k, 3, 3) or (3, 3) float, world: each contact's (or every contact's) reference frame
+        for its tangents (the hand base frame of its grasp); None: the world axes
+        (:func:`compute_contact_frames`).
     """
     frames = compute_contact_frames(normals, tangent_axes)
     candidates, keep = build_generator_candidates(frames, mu, torsional_mu,

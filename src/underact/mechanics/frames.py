@@ -52,9 +52,12 @@ def compute_contact_frames(normals: FloatArray, axes: FloatArray | None = None) 
         e = np.zeros_like(n)
         e[np.arange(len(n)), np.argmin(np.abs(n), axis=1)] = 1.0
     else:
-        rotation = np.broadcast_to(np.asarray(axes, dtype=float), (len(n), 3, 3))
-        local = np.einsum("kji,kj->ki", rotation, n)  # Rᵀ n: the normal in the reference frame
-        e = rotation[np.arange(len(n)), :, np.argmin(np.abs(local), axis=1)]
+        rotation = np.asarray(axes, dtype=float)
+        if rotation.ndim == 2:  # one frame: its columns, i.e. the rows of Rᵀ
+            e = rotation.T[np.argmin(np.abs(n @ rotation), axis=1)]
+        else:
+            local = np.einsum("kji,kj->ki", rotation, n)  # Rᵀ n: the normal in that frame
+            e = rotation[np.arange(len(n)), :, np.argmin(np.abs(local), axis=1)]
     t1 = cross(e, n)
     t1 /= np.sqrt(np.einsum("ki,ki->k", t1, t1))[:, None]
     return np.stack((n, t1, cross(n, t1)), axis=2)

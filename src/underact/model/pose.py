@@ -100,6 +100,23 @@ def quaternion_to_matrix(quaternion: FloatArray) -> FloatArray:
     ])
 
 
+def quaternions_to_matrices(quaternions: FloatArray) -> FloatArray:
+    """(B, 3, 3) rotation matrices of (B, 4) unit quaternions (w, x, y, z), vectorised."""
+    q = np.asarray(quaternions, dtype=float)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    matrices = np.zeros((q.shape[0], 3, 3))
+    matrices[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    matrices[:, 0, 1] = 2 * (x * y - w * z)
+    matrices[:, 0, 2] = 2 * (x * z + w * y)
+    matrices[:, 1, 0] = 2 * (x * y + w * z)
+    matrices[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    matrices[:, 1, 2] = 2 * (y * z - w * x)
+    matrices[:, 2, 0] = 2 * (x * z - w * y)
+    matrices[:, 2, 1] = 2 * (y * z + w * x)
+    matrices[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return matrices
+
+
 def matrix_to_quaternion(rotation: FloatArray) -> FloatArray:
     """(4,) unit quaternion (w, x, y, z) with w ≥ 0 of a (3, 3) rotation matrix."""
     m = np.asarray(rotation, dtype=float)
