@@ -71,3 +71,37 @@ def test_search_history_renders(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["history.png"]
     with pytest.raises(InputError, match="at least one"):
         plot_search_history([], tmp_path / "empty.png")
+
+
+def test_figures_leave_the_backend_alone_and_return_their_figure(tmp_path: Path) -> None:
+    """A notebook's inline backend survives (they used to call matplotlib.use("Agg"))."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from underact.report.figures import plot_unbalanced_torques
+
+    backend = matplotlib.get_backend()
+    figures = [plot_unbalanced_torques({"a": [3.0, 1.0, 2.0], "b": [1.0, 1.0, 1.0]}),
+               plot_search_history([0.1, 0.3, 0.2]),
+               plot_design_contours("torque ratio", X, "stiffness ratio", Y, maps())]
+    assert matplotlib.get_backend() == backend
+    assert all(isinstance(f, Figure) for f in figures)
+    assert list(tmp_path.iterdir()) == []  # no path: nothing written
+    written = plot_unbalanced_torques({"a": [3.0, 1.0, 2.0]}, str(tmp_path / "fig6.png"))
+    assert png_size(tmp_path / "fig6.png") == tuple(
+        int(round(v * written.dpi)) for v in written.get_size_inches())
+
+
+@pytest.mark.parametrize(("series", "match"), [({}, "at least one series"),
+                                               ({"a": [1.0, 2.0], "b": [1.0]}, "same grasps")])
+def test_unbalanced_torque_series_are_checked(series: dict[str, list[float]], match: str) -> None:
+    from underact.report.figures import plot_unbalanced_torques
+
+    with pytest.raises(InputError, match=match):
+        plot_unbalanced_torques(series)
+
+
+def test_figures_are_written_as_png_only(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="ending in .png"):
+        plot_search_history([0.1, 0.2], tmp_path / "history.jpg")
+    assert list(tmp_path.iterdir()) == []

@@ -304,3 +304,13 @@ def test_cli_rejects_an_unknown_grasp(tmp_path: Path, files: tuple[Path, Path]) 
     assert "InputError" in stderr and "'envelope_palm'" in stderr
     assert "did you mean 'fingertip_pinch'?" in stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_picture_name_must_end_in_png(tmp_path: Path) -> None:
+    """PNG bytes went into a .jpg before."""
+    from underact.report.render import render_grasp
+
+    hand, grasps = underact.load_demo()
+    with pytest.raises(underact.InputError, match="ending in .png"):
+        render_grasp(hand, grasps[0], tmp_path / "grasp.jpg")
+    assert list(tmp_path.iterdir()) == []

@@ -1,14 +1,22 @@
-"""Static figures, rendered headless with matplotlib's Agg backend."""
+"""Static figures: each returns its matplotlib ``Figure`` and, given a path, writes it as PNG.
+
+The figures are made without pyplot (``matplotlib.figure.Figure``), so drawing them neither
+switches a notebook's backend nor needs a display; a notebook shows a returned figure inline.
+"""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from underact.exceptions import InputError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["SEARCH_HISTORY_SIZE", "plot_design_contours", "plot_search_history",
            "plot_unbalanced_torques"]
@@ -16,8 +24,10 @@ __all__ = ["SEARCH_HISTORY_SIZE", "plot_design_contours", "plot_search_history",
 SEARCH_HISTORY_SIZE = (960, 480)  # [px] of plot_search_history
 
 
-def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], path: Path, *,
-                            title: str = "Unbalanced joint torque per grasp (limit case)") -> None:
+def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray],
+                            path: Path | str | None = None, *,
+                            title: str = "Unbalanced joint torque per grasp (limit case)"
+                            ) -> Figure:
     """Fig-6-style plot: one line per design over the grasps, sorted by the first design.
 
     Parameters
@@ -25,16 +35,24 @@ def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], 
     series
         Design name → (N,) unbalanced torques [N·mm], the same grasps in the same order.
     path
-        PNG to write (written to a temporary name, then moved into place).
+        PNG to write (written to a temporary name, then moved into place); None: none.
+
+    Raises
+    ------
+    InputError
+        No series, series of different lengths, or a ``path`` that is not a ``.png`` in an
+        existing folder.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     names = list(series)
+    if not names:
+        raise InputError("plot_unbalanced_torques needs at least one series")
+    lengths = {name: np.asarray(series[name], dtype=float).shape for name in names}
+    if len(set(lengths.values())) != 1 or len(next(iter(lengths.values()))) != 1:
+        raise InputError(f"every series must be 1-D over the same grasps, got shapes {lengths}")
+    target = _png_path(path)
+    figure = _figure((8, 4.5), 120)
+    axes = figure.subplots()
     order = np.argsort(np.asarray(series[names[0]], dtype=float))
-    figure, axes = plt.subplots(figsize=(8, 4.5), dpi=120)
     for name in names:
         axes.plot(np.asarray(series[name], dtype=float)[order], label=name, linewidth=1.2)
     axes.set_xlabel("grasp (sorted by the first design's torque)")
@@ -43,14 +61,43 @@ def plot_unbalanced_torques(series: Mapping[str, Sequence[float] | np.ndarray], 
     axes.grid(alpha=0.3)
     axes.legend()
     figure.tight_layout()
+    _save(figure, target, 120)
+    return figure
+
+
+def _figure(size_in: tuple[float, float], dpi: int) -> Figure:
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=size_in, dpi=dpi)
+
+
+def _png_path(path: Path | str | None) -> Path | None:
+    if path is None:
+        return None
+    target = Path(path)
+    if target.suffix.lower() != ".png":
+        raise InputError(f"{target}: figures are written as PNG; give a name ending in .png")
+    if not target.parent.is_dir():
+        raise InputError(f"{target}: the folder {target.parent} does not exist")
+    return target
+
+
+def _save(figure: Figure, path: Path | None, dpi: int) -> None:
+    """Write ``figure`` to ``path`` atomically (a temporary name beside it, then a rename)."""
+    if path is None:
+        return
     temporary = path.with_name(f".{path.name}.tmp.png")
-    figure.savefig(temporary)
-    plt.close(figure)
-    temporary.replace(path)
+    try:
+        figure.savefig(temporary, dpi=dpi, format="png")
+        temporary.replace(path)
+    except OSError as err:
+        raise InputError(f"{path}: cannot write the figure: {err.strerror or err}") from err
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
-def plot_search_history(values: Sequence[float] | np.ndarray, path: Path, *,
-                        title: str = "Design search: objective per evaluation") -> None:
+def plot_search_history(values: Sequence[float] | np.ndarray, path: Path | str | None = None,
+                        *, title: str = "Design search: objective per evaluation") -> Figure:
     """The objective of every evaluated design, in order, and the best so far.
 
     Parameters
@@ -58,20 +105,17 @@ def plot_search_history(values: Sequence[float] | np.ndarray, path: Path, *,
     values
         (n,) objective values (larger is better; non-finite ones are not drawn).
     path
-        PNG of :data:`SEARCH_HISTORY_SIZE` px (written to a temporary name, then moved).
+        PNG of :data:`SEARCH_HISTORY_SIZE` px (written to a temporary name, then moved);
+        None: none.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     objective = np.asarray(values, dtype=float)
     if objective.ndim != 1 or not objective.size:
         raise InputError("a search history needs at least one objective value")
+    target = _png_path(path)
     best = np.fmax.accumulate(np.where(np.isfinite(objective), objective, -np.inf))
     evaluation = np.arange(objective.size)  # numbered from 0, as in the store and search.json
-    figure, axes = plt.subplots(figsize=(SEARCH_HISTORY_SIZE[0] / 120,
-                                         SEARCH_HISTORY_SIZE[1] / 120), dpi=120)
+    figure = _figure((SEARCH_HISTORY_SIZE[0] / 120, SEARCH_HISTORY_SIZE[1] / 120), 120)
+    axes = figure.subplots()
     axes.plot(evaluation, objective, "o", markersize=4, alpha=0.6, label="evaluated design")
     axes.step(evaluation, np.where(np.isfinite(best), best, np.nan), where="post",
               linewidth=1.5, label="best so far")
@@ -81,10 +125,8 @@ def plot_search_history(values: Sequence[float] | np.ndarray, path: Path, *,
     axes.grid(alpha=0.3)
     axes.legend(loc="lower right")
     figure.tight_layout()
-    temporary = path.with_name(f".{path.name}.tmp.png")
-    figure.savefig(temporary)
-    plt.close(figure)
-    temporary.replace(path)
+    _save(figure, target, 120)
+    return figure
 
 
 _CONTOUR_SIZE_IN = (12.0, 8.0)  # [in] at _CONTOUR_DPI: 1440 × 960 px
@@ -95,9 +137,10 @@ _MAX_PANELS = 12
 def plot_design_contours(x_name: str, x_values: Sequence[float] | np.ndarray, y_name: str,
                          y_values: Sequence[float] | np.ndarray,
                          maps: Mapping[str, Sequence[Sequence[float]] | np.ndarray],
-                         path: Path | str, *, optimum: tuple[float, float] | None = None,
+                         path: Path | str | None = None, *,
+                         optimum: tuple[float, float] | None = None,
                          title: str = "Stable grasps over the design grid "
-                                      "(normalised per object)") -> None:
+                                      "(normalised per object)") -> Figure:
     """Fig-3-style plot: one filled contour panel per map; darker means more stable grasps.
 
     The panels (in the order of ``maps``: the objects, then the caller's ``"average"``) share one
@@ -116,7 +159,8 @@ def plot_design_contours(x_name: str, x_values: Sequence[float] | np.ndarray, y_
         ``x_values[j]``), e.g. stable-grasp counts divided by the object's maximum over the grid.
         1 to 12 panels.
     path
-        PNG to write (written to a temporary name in the same folder, then moved into place).
+        PNG to write (written to a temporary name in the same folder, then moved into place);
+        None: none.
     optimum
         (x, y) marked on every panel (a red star, also given in the title), e.g. the maximum
         of the average; None: no mark.
@@ -135,18 +179,12 @@ def plot_design_contours(x_name: str, x_values: Sequence[float] | np.ndarray, y_
     panels = _contour_maps(maps, (y.size, x.size))
     if optimum is not None and (len(optimum) != 2 or not np.all(np.isfinite(optimum))):
         raise InputError(f"optimum must be two finite numbers (x, y), got {optimum!r}")
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise InputError(f"{path}: the folder {path.parent} does not exist")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    target = _png_path(path)
     columns = min(len(panels), 4, math.ceil(math.sqrt(1.5 * len(panels))))
     rows = math.ceil(len(panels) / columns)
-    figure, grid = plt.subplots(rows, columns, figsize=_CONTOUR_SIZE_IN, dpi=_CONTOUR_DPI,
-                                squeeze=False, sharex=True, sharey=True, layout="constrained")
+    figure = _figure(_CONTOUR_SIZE_IN, _CONTOUR_DPI)
+    figure.set_layout_engine("constrained")
+    grid = figure.subplots(rows, columns, squeeze=False, sharex=True, sharey=True)
     levels = np.linspace(0.0, 1.0, 11)
     filled = [axes.contourf(x, y, values, levels=levels, cmap="Greys", vmin=0.0, vmax=1.0)
               for axes, values in zip(grid.flat, panels.values(), strict=False)]
@@ -165,13 +203,8 @@ def plot_design_contours(x_name: str, x_values: Sequence[float] | np.ndarray, y_
     if optimum is not None:
         title += f"\n★ optimum: {x_name} = {optimum[0]:.4g}, {y_name} = {optimum[1]:.4g}"
     figure.suptitle(title)
-    temporary = path.with_name(f".{path.name}.tmp.png")
-    try:
-        figure.savefig(temporary, dpi=_CONTOUR_DPI)
-        temporary.replace(path)
-    finally:
-        plt.close(figure)
-        temporary.unlink(missing_ok=True)
+    _save(figure, target, _CONTOUR_DPI)
+    return figure
 
 
 def _grid_axis(values: Sequence[float] | np.ndarray, name: str) -> np.ndarray:

@@ -433,6 +433,8 @@ def _set_bounds(axes: Axes3D, bounds: FloatArray, fontsize: float = 10.0) -> Non
 def _save(figure: Figure, path: str | Path) -> None:
     """Write the PNG at its fixed pixel size under a temporary name, then move it into place."""
     path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise InputError(f"{path}: pictures are written as PNG; give a name ending in .png")
     if not path.parent.is_dir():
         raise InputError(f"{path}: the folder {path.parent} does not exist")
     temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
