@@ -32,3 +32,20 @@ def test_closing_and_pool_results_are_one_line() -> None:
     pool = PoolResult(grasps=(grasps[0], grasps[0]), records={}, objects={
         grasps[0].object.name: None}, stats={}, seconds=1.5)  # type: ignore[dict-item]
     assert repr(pool) == f"PoolResult(2 grasps ({grasps[0].object.name}: 2) in 1.5 s)"
+
+
+def test_result_arrays_are_read_only() -> None:
+    """Frozen results hold read-only arrays (STYLE): `f *= 2` must not rewrite a result."""
+    import numpy as np
+    import pytest
+
+    hand, grasps = underact.load_demo()
+    result = underact.analyze_grasp(hand, grasps[0],
+                                    actuation=underact.GivenTension({"hand": 20.0}))
+    for name in ("contact_forces", "normal_forces", "tangential_forces", "torsional_moments",
+                 "actuator_forces", "tendon_tensions", "limit_torques", "residual_force",
+                 "residual_torque", "x", "multipliers", "certificate"):
+        array = getattr(result, name)
+        assert isinstance(array, np.ndarray) and not array.flags.writeable, name
+    with pytest.raises(ValueError, match="read-only"):
+        result.normal_forces[0] = 0.0

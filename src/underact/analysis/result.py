@@ -266,11 +266,16 @@ def build_batch_results(batch: EquilibriumBatch,
                 else Verdict.SLIP if status is _INFEASIBLE else Verdict.INDETERMINATE
                 for status, calm in zip(statuses, stable.tolist(), strict=True)]
     starts, norms = contacts.contact_start.tolist(), contacts.wrench_norm.tolist()
+    x_all, multipliers, certificates = (_read_only(a) for a in (
+        solution.x, solution.multipliers, solution.certificate))
+    for array in (contacts.forces, contacts.normal, contacts.tangential, contacts.torsion,
+                  contacts.residual_force, contacts.residual_torque, actuators, tendons, limits):
+        array.setflags(write=False)  # made here; every result's arrays are views of these
     results = []
     # list(array) makes the row views at C speed: grasp b's rows are 1-D views of batch arrays
     for b, (problem, report, n, x, nu, y, a, t, limit, force, torque) in enumerate(zip(
-            batch.problems, solution.reports, batch.qp.widths.tolist(), list(solution.x),
-            list(solution.multipliers), list(solution.certificate), list(actuators),
+            batch.problems, solution.reports, batch.qp.widths.tolist(), list(x_all),
+            list(multipliers), list(certificates), list(actuators),
             list(tendons), list(limits), list(contacts.residual_force),
             list(contacts.residual_torque), strict=True)):
         own = slice(starts[b], starts[b + 1])
@@ -287,6 +292,13 @@ def build_batch_results(batch: EquilibriumBatch,
             infeasibility_margin=margins[b], certified_force_bound=bounds[b], x=x[:n],
             multipliers=nu, certificate=y, problem=problem))
     return results
+
+
+def _read_only(array: FloatArray) -> FloatArray:
+    """A read-only view (the solver's array itself stays as it was)."""
+    view = array.view()
+    view.setflags(write=False)
+    return view
 
 
 def _verdict_scale(batch: EquilibriumBatch, tendons: FloatArray) -> FloatArray:
