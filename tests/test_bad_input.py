@@ -17,6 +17,7 @@ import pytest
 
 import underact
 import underact.exceptions
+import underact.warnings
 from underact import SolverStatus, Verdict
 from underact.solvers.base import NonnegativeQP, QPSolution, build_solution
 
@@ -570,3 +571,38 @@ def test_run_folders_may_be_given_as_strings(tmp_path: Path) -> None:
     assert not is_search_run(str(tmp_path))
     with pytest.raises(underact.InputError, match=str(tmp_path)):
         spec_from_run(str(tmp_path))
+
+
+# ----------------------------------------------------------------- grasps that do not fit
+
+
+def test_joint_values_in_degrees_warn_naming_the_joint(hand: underact.Hand,
+                                                       pinch: underact.Grasp) -> None:
+    degrees = dataclasses.replace(pinch, joint_values={
+        name: math.degrees(value) for name, value in pinch.joint_values.items()})
+    low, high = hand.joint_ranges[hand.joint_names.index("left_j2")]
+    assert not low <= math.degrees(pinch.joint_values["left_j2"]) <= high  # 63° is past 1.6 rad
+    with pytest.warns(underact.warnings.GraspFitWarning, match=r"left_j2 = 63\.03? outside"):
+        result = underact.analyze_grasp(hand, degrees, actuation=GIVEN)
+    assert result.grasp_id == pinch.id  # analysed as given
+    with pytest.warns(underact.warnings.GraspFitWarning, match=r"grasps\[1\]"):
+        underact.analyze_grasps(hand, [pinch, degrees], actuation=GIVEN)
+
+
+def test_contact_points_in_millimetres_warn_naming_the_contact(hand: underact.Hand,
+                                                               pinch: underact.Grasp) -> None:
+    millimetres = dataclasses.replace(pinch, contacts=tuple(
+        dataclasses.replace(c, point=1e3 * c.point) for c in pinch.contacts))
+    with pytest.warns(underact.warnings.GraspFitWarning, match=r"contacts\[0\] \d+ mm off"):
+        underact.analyze_grasp(hand, millimetres, actuation=GIVEN, on_failure="record")
+
+
+def test_a_grasp_that_fits_warns_nothing(hand: underact.Hand, pinch: underact.Grasp) -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        underact.analyze_grasp(hand, pinch, actuation=GIVEN)
+        underact.analyze_grasp(hand, dataclasses.replace(pinch, joint_values={
+            name: math.degrees(v) for name, v in pinch.joint_values.items()}),
+            actuation=GIVEN, check_fit=False)

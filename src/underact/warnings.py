@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["CacheWarning", "MeshWarning", "ModelWarning", "UnderactWarning"]
+__all__ = ["CacheWarning", "GraspFitWarning", "MeshWarning", "ModelWarning", "UnderactWarning"]
 
 
 class UnderactWarning(UserWarning):
@@ -19,3 +19,11 @@ class MeshWarning(UnderactWarning):
 
 class CacheWarning(UnderactWarning):
     """A cache file was unreadable (recomputed) or could not be written."""
+
+
+class GraspFitWarning(UnderactWarning):
+    """A grasp the hand cannot take as given (:mod:`underact.model.fit`).
+
+    A joint outside its range, or a contact point off its link at the grasp's posture: often
+    degrees for radians, or millimetres for metres.
+    """

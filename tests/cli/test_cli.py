@@ -164,8 +164,9 @@ def test_a_joint_value_outside_its_range_is_warned_about(runner: CliRunner,
     assert result.exit_code == 0, result.output
     hand = underact.Hand.from_file(tmp_path / "planar_gripper.xml")
     low, high = hand.joint_ranges[hand.joint_names.index("left_j2")]
-    assert ("1 joint value(s) outside the joint's range" in result.stderr
-            and f"left_j2 = 5 outside [{low:.4g}, {high:.4g}]" in result.stderr), result.stderr
+    assert ("1 problem(s) with a posture the hand cannot take" in result.stderr
+            and f"grasps[0] ('envelope_palm') left_j2 = 5 outside [{low:.4g}, {high:.4g}]"
+            in result.stderr), result.stderr
 
 
 def test_a_contact_point_off_its_link_is_warned_about(runner: CliRunner,
@@ -173,13 +174,14 @@ def test_a_contact_point_off_its_link_is_warned_about(runner: CliRunner,
     assert runner.invoke(app, ["demo", "--out", str(tmp_path)]).exit_code == 0
     grasps, hand_file = tmp_path / "grasps.json", tmp_path / "planar_gripper.xml"
     clean = runner.invoke(app, ["analyze", str(hand_file), str(grasps), "-t", "hand=20"])
-    assert clean.exit_code == 0 and "not on their link" not in clean.stderr, clean.stderr
+    assert clean.exit_code == 0 and "warning" not in clean.stderr, clean.stderr
     document = json.loads(grasps.read_text())
     document["grasps"][0]["contacts"][0]["point"] = [5.0, 5.0, 5.0]
     grasps.write_text(json.dumps(document))
     result = runner.invoke(app, ["analyze", str(hand_file), str(grasps), "-t", "hand=20"])
     assert result.exit_code == 0, result.output
-    assert "1 contact point(s) are not on their link" in result.stderr, result.stderr
+    assert "1 problem(s) with a posture the hand cannot take" in result.stderr, result.stderr
+    assert result.stderr.count("warning") == 1  # the CLI's check; the analysis does not repeat
     off = int(result.stderr.split("contacts[0] ")[1].split(" mm")[0])
     assert off > 8000  # (5, 5, 5) m is 8.7 m from the origin, the hand within 0.2 m of it
 

@@ -337,7 +337,8 @@ def close_underactuated(scene: Scene, base_pose: Pose, mechanism: TendonMechanis
     grasps, actuations = closing_grasps(trace, mechanism.hand, grasp_object=grasp_object,
                                         mu=mu, grasp_id=grasp_id)
     results = [analyze_grasp(mechanism.hand, grasp, actuation=actuation,
-                             backend=settings.backend, friction_edges=settings.friction_edges)
+                             backend=settings.backend, friction_edges=settings.friction_edges,
+                             check_fit=False)  # made on the hand by the closing
                for grasp, actuation in zip(grasps, actuations, strict=True)]
     return closing_outcome(trace, results)
 
@@ -421,8 +422,8 @@ def analyse_prepared(hand: Hand, traces: Sequence[ClosingTrace],
     grasps = [g for trace_grasps, _ in prepared for g in trace_grasps]
     actuations = [a for _, trace_actuations in prepared for a in trace_actuations]
     results = analyze_grasps(hand, grasps, actuation=actuations, backend=settings.backend,
-                             friction_edges=settings.friction_edges,
-                             on_failure="record") if grasps else []
+                             friction_edges=settings.friction_edges, on_failure="record",
+                             check_fit=False) if grasps else []  # made on the hand
     outcomes, first = [], 0
     for trace, (trace_grasps, _) in zip(traces, prepared, strict=True):
         outcomes.append(closing_outcome(trace, results[first:first + len(trace_grasps)]))

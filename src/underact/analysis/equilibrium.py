@@ -20,6 +20,7 @@ from underact.analysis.result import (
     build_result,
 )
 from underact.exceptions import ProblemDefinitionError, SolverError
+from underact.model.fit import warn_grasp_fit
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
 from underact.solvers import DEFAULT_BACKEND, QPBackend, QPSolution, make_backend
@@ -109,12 +110,15 @@ def analyze_grasp(
     friction_edges: int = DEFAULT_FRICTION_EDGES,
     tolerances: Tolerances = DEFAULT_TOLERANCES,
     on_failure: OnFailure = "raise",
+    check_fit: bool = True,
 ) -> EquilibriumResult:
     """Analyse one grasp: build its equilibrium QP (eq 7–8) and solve it into a verdict.
 
     ``actuation`` says how the tendons are driven (:mod:`underact.analysis.actuation`);
     ``friction_edges`` is the number of edges of the linearised friction cones, and the other
-    arguments are as for :func:`solve_equilibrium_problem`.
+    arguments are as for :func:`solve_equilibrium_problem`. ``check_fit``: warn
+    (:class:`~underact.warnings.GraspFitWarning`) when a joint value is outside its range or a
+    contact point is off its link (:mod:`underact.model.fit`); the grasp is analysed as given.
 
     Raises
     ------
@@ -134,6 +138,8 @@ def analyze_grasp(
     """
     problem = build_equilibrium_problem(hand, grasp, actuation=actuation,
                                         friction_edges=friction_edges, tolerances=tolerances)
+    if check_fit:
+        warn_grasp_fit(hand, [grasp], stacklevel=2)
     return solve_equilibrium_problem(problem, backend=backend, on_failure=on_failure)
 
 
@@ -148,6 +154,7 @@ def analyze_grasps(
     on_failure: OnFailure = "record",
     progress: Callable[[EquilibriumResult], None] | None = None,
     chunk_size: int = 256,
+    check_fit: bool = True,
 ) -> list[EquilibriumResult]:
     """Analyse many grasps of one hand.
 
@@ -156,9 +163,9 @@ def analyze_grasps(
     ``actuation`` is one mode for all grasps, or one
     :class:`~underact.analysis.actuation.GivenTension` per grasp (e.g. the forces of the
     instants of a closing); each result is the same as the grasp's own analysis.
-    ``backend``, ``friction_edges``, ``tolerances`` and ``on_failure`` are as for
-    :func:`analyze_grasp` and :func:`solve_equilibrium_problem`; ``progress`` is called with
-    each result as it is made.
+    ``backend``, ``friction_edges``, ``tolerances``, ``on_failure`` and ``check_fit`` (one
+    warning for all the grasps) are as for :func:`analyze_grasp` and
+    :func:`solve_equilibrium_problem`; ``progress`` is called with each result as it is made.
 
     Raises
     ------
@@ -176,6 +183,8 @@ def analyze_grasps(
     solver = _backend(backend, tolerances)
     results: list[EquilibriumResult] = []
     pending = list(grasps)
+    if check_fit and pending:
+        warn_grasp_fit(hand, pending, stacklevel=2)
     per_grasp = actuation if isinstance(actuation, Sequence) else None
     if per_grasp is not None and len(per_grasp) != len(pending):
         raise ProblemDefinitionError(f"{len(per_grasp)} actuations for {len(pending)} grasps")

@@ -100,56 +100,18 @@ def check_grasps_fit(hand: Any, grasps: Any, source: Path, *, only: str | None =
                 raise InputError(f"{where}: contacts[{number}].body {contact.body!r} is not a "
                                  f"body of {hand.source}; bodies: "
                                  f"{format_choices(hand.body_names)}")
-    _warn_outside_ranges(hand, grasps, source, only)
-    _warn_off_the_hand(hand, grasps, source, only)
+    _warn_fit(hand, grasps, source, only)
 
 
-_RANGE_SLACK = 1e-6  # [rad | m]: a joint value this far past a limit is on it
+def _warn_fit(hand: Any, grasps: Any, source: Path, only: str | None) -> None:
+    """One warning line for joint values outside their ranges and contacts off their links."""
+    from underact.model.fit import describe_problems, grasp_fit_problems
 
-
-def _warn_outside_ranges(hand: Any, grasps: Any, source: Path, only: str | None) -> None:
-    """One warning line for the grasps that put a joint outside its range (the hand cannot)."""
-    import numpy as np
-
-    low, high = hand.joint_ranges[:, 0], hand.joint_ranges[:, 1]
-    found = []
-    for index, grasp in enumerate(grasps):
-        if only is not None and grasp.id != only:
-            continue
-        q = hand.joint_vector(grasp.joint_values)
-        for j in np.flatnonzero((q < low - _RANGE_SLACK) | (q > high + _RANGE_SLACK)):
-            found.append(f"grasps[{index}] ({grasp.id!r}) {hand.joint_names[j]} = {q[j]:.4g} "
-                         f"outside [{low[j]:.4g}, {high[j]:.4g}]")
-    _warn_list(source, f"{len(found)} joint value(s) outside the joint's range, a posture the "
-               "hand cannot take", found)
-
-
-_OFF_BODY = 0.01  # [m]: a contact point this far outside its link's bounding spheres
-
-
-def _warn_off_the_hand(hand: Any, grasps: Any, source: Path, only: str | None) -> None:
-    """One warning line for contact points that are not on their link at the grasp's posture."""
-    import numpy as np
-
-    found = []
-    for index, grasp in enumerate(grasps):
-        if (only is not None and grasp.id != only) or not grasp.contacts:
-            continue
-        clearance = hand.contact_clearances(
-            hand.joint_vector(grasp.joint_values), base_pose=grasp.base_pose,
-            contact_bodies=[c.body for c in grasp.contacts],
-            contact_points=np.array([c.point for c in grasp.contacts]))
-        for number in np.flatnonzero(clearance > _OFF_BODY):
-            found.append(f"grasps[{index}] ({grasp.id!r}) contacts[{number}] "
-                         f"{1e3 * clearance[number]:.0f} mm off {grasp.contacts[number].body!r}")
-    _warn_list(source, f"{len(found)} contact point(s) are not on their link at the grasp's "
-               "posture (the analysis would use them as given)", found)
-
-
-def _warn_list(source: Path, what: str, found: list[str]) -> None:
-    """``warning: SOURCE: WHAT: the first three of found; …`` on one line, if any."""
+    indices = [i for i, g in enumerate(grasps) if only is None or g.id == only]
+    chosen = [grasps[i] for i in indices]
+    found = grasp_fit_problems(hand, chosen)
     if found:
         Console(stderr=True).print(
-            f"[yellow]warning:[/] {escape(str(source))}: {escape(what)}: "
-            f"{escape('; '.join(found[:3]))}{'; …' if len(found) > 3 else ''}",
-            highlight=False, soft_wrap=True)
+            f"[yellow]warning:[/] {escape(str(source))}: "
+            f"{escape(describe_problems(chosen, found, indices))}", highlight=False,
+            soft_wrap=True)

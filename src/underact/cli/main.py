@@ -260,7 +260,7 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
     with progress_bar(len(grasp_set), "analysing grasps") as advance:
         results = analyze_grasps(hand_model, grasp_set.grasps, actuation=actuation,
                                  backend=backend, friction_edges=friction_edges,
-                                 progress=lambda _: advance())
+                                 progress=lambda _: advance(), check_fit=False)
     document = [r.to_dict() for r in results]
     if out is not None:
         write_json_atomic(out, document)

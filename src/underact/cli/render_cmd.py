@@ -104,7 +104,8 @@ def _render_file(hand_file: Path, grasps_file: Path, *, grasp_id: str, out: Path
     if actuation is not None:
         _prepare_backend(backend)
         result = analyze_grasp(hand, chosen, actuation=actuation, backend=backend,
-                               friction_edges=friction_edges, on_failure="record")
+                               friction_edges=friction_edges, on_failure="record",
+                               check_fit=False)  # check_grasps_fit warned
     render_grasp(hand, chosen, out, result=result, size=size,
                  object_parts=object_parts_of(grasp_set, chosen))
     stderr = Console(stderr=True, highlight=False)

@@ -130,7 +130,7 @@ def _file_viewer(hand_file: Path, grasps_file: Path, tendon_force: list[str] | N
         with progress_bar(len(grasp_set.grasps), "analysing") as advance:
             results = analyze_grasps(hand, grasp_set.grasps, actuation=actuation,
                                      backend=backend, on_failure="record",
-                                     progress=lambda _: advance())
+                                     progress=lambda _: advance(), check_fit=False)
     parts: dict[str, tuple[CollisionPart, ...] | None] = {}
 
     def object_parts(grasp: Grasp) -> tuple[CollisionPart, ...] | None:
