@@ -133,7 +133,7 @@ def test_values_outside_the_bounds_are_refused(space: DesignSpace, text: str, ba
     "2x=0.2",
 ])
 def test_bad_syntax_is_an_input_error_naming_the_grid(space: DesignSpace, text: str) -> None:
-    with pytest.raises(InputError, match="--grid"):
+    with pytest.raises(InputError, match=r"grid \(--grid\): "):
         parse_grid(text, space)
 
 

@@ -74,7 +74,7 @@ from underact.solvers import BACKENDS
 from underact.typed import BoolArray, FloatArray
 
 __all__ = ["ClosingSnapshot", "ClosingTrace", "TendonClosing", "TendonClosingSettings",
-           "TendonMechanism", "analyse_prepared", "analyse_traces", "close_underactuated",
+           "TendonMechanism", "analyze_prepared", "analyze_traces", "close_underactuated",
            "closing_force", "closing_grasps", "closing_outcome", "lever_bounds",
            "trace_closing"]
 
@@ -256,7 +256,7 @@ class ClosingTrace:
         """
         return tuple(e for e in self.events if e.contacts)
 
-    def snapshots_to_analyse(self) -> tuple[ClosingSnapshot, ...]:
+    def snapshots_to_analyze(self) -> tuple[ClosingSnapshot, ...]:
         """The analysed events, then the final state when anything touches there."""
         return self.analysed_events + ((self.final,) if self.final.contacts else ())
 
@@ -400,7 +400,7 @@ def trace_closing(scene: Scene, base_pose: Pose, mechanism: TendonMechanism, *,
                         trajectory=path, steps=closer.queries)
 
 
-def analyse_traces(hand: Hand, traces: Sequence[ClosingTrace], *, grasp_object: GraspObject,
+def analyze_traces(hand: Hand, traces: Sequence[ClosingTrace], *, grasp_object: GraspObject,
                    mu: float, grasp_ids: Sequence[str],
                    settings: TendonClosingSettings | None = None) -> list[TendonClosing]:
     """Analyse many traces of one hand on one object in one batch.
@@ -411,13 +411,13 @@ def analyse_traces(hand: Hand, traces: Sequence[ClosingTrace], *, grasp_object: 
     """
     prepared = [closing_grasps(trace, hand, grasp_object=grasp_object, mu=mu, grasp_id=grasp_id)
                 for trace, grasp_id in zip(traces, grasp_ids, strict=True)]
-    return analyse_prepared(hand, traces, prepared, settings=settings)
+    return analyze_prepared(hand, traces, prepared, settings=settings)
 
 
-def analyse_prepared(hand: Hand, traces: Sequence[ClosingTrace],
+def analyze_prepared(hand: Hand, traces: Sequence[ClosingTrace],
                      prepared: Sequence[tuple[list[Grasp], list[GivenTension]]], *,
                      settings: TendonClosingSettings | None = None) -> list[TendonClosing]:
-    """:func:`analyse_traces` with each trace's :func:`closing_grasps` already built."""
+    """:func:`analyze_traces` with each trace's :func:`closing_grasps` already built."""
     settings = settings or TendonClosingSettings()
     grasps = [g for trace_grasps, _ in prepared for g in trace_grasps]
     actuations = [a for _, trace_actuations in prepared for a in trace_actuations]
@@ -435,7 +435,7 @@ def closing_grasps(trace: ClosingTrace, hand: Hand, *, grasp_object: GraspObject
                    grasp_id: str) -> tuple[list[Grasp], list[GivenTension]]:
     """The grasps and actuator forces to analyse for a trace (events, then the end)."""
     grasps, actuations = [], []
-    snapshots = trace.snapshots_to_analyse()
+    snapshots = trace.snapshots_to_analyze()
     for index, snapshot in enumerate(snapshots):
         suffix = "final" if index == len(trace.analysed_events) else f"event{index}"
         grasps.append(Grasp(
@@ -450,7 +450,7 @@ def closing_grasps(trace: ClosingTrace, hand: Hand, *, grasp_object: GraspObject
 
 def closing_outcome(trace: ClosingTrace, results: Sequence[EquilibriumResult]) -> TendonClosing:
     """Combine a trace with the analyses of :func:`closing_grasps`, in that order."""
-    expected = len(trace.snapshots_to_analyse())
+    expected = len(trace.snapshots_to_analyze())
     if len(results) != expected:
         raise ProblemDefinitionError(f"a closing with {expected} analysed instants got "
                                      f"{len(results)} results")

@@ -188,8 +188,8 @@ class SweepStore:
             created = not path.exists()
             if not created and not resume:
                 if _stored_rows(path) != 0:
-                    raise InputError(f"{path}: a sweep store already exists here; pass --resume "
-                                     "to continue it, or choose another --out")
+                    raise InputError(f"{path}: a sweep store already exists here; resume it "
+                                     "(--resume; resume=True), or choose another folder (--out)")
                 _remove_store(path)  # the stub of a run killed before its first row
                 created = True
             if created:
@@ -569,8 +569,8 @@ def _link_into_place(tmp: Path, path: Path) -> None:
     try:
         os.link(tmp, path)
     except FileExistsError as err:
-        raise InputError(f"{path}: a sweep store already exists here; pass --resume to continue"
-                         " it, or choose another --out") from err
+        raise InputError(f"{path}: a sweep store already exists here; resume it (--resume; "
+                         "resume=True), or choose another folder (--out)") from err
     except OSError:  # a file system without hard links
         if path.exists():
             raise InputError(f"{path}: a sweep store already exists here") from None

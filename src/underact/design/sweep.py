@@ -45,7 +45,7 @@ from underact.analysis.closing import (
     TendonClosing,
     TendonClosingSettings,
     TendonMechanism,
-    analyse_prepared,
+    analyze_prepared,
     closing_force,
     closing_grasps,
     trace_closing,
@@ -99,22 +99,22 @@ def parse_grid(text: str, space: DesignSpace) -> tuple[GridAxis, ...]:
     for item in filter(None, (part.strip() for part in text.split(","))):
         match = _RANGE.match(item)
         if match is None:
-            raise InputError(f"--grid: cannot read {item!r}; write NAME=START:STOP:STEP or "
+            raise InputError(f"grid (--grid): cannot read {item!r}; write NAME=START:STOP:STEP or "
                              "NAME=V1;V2;...")
         name, body = match.groups()
         if name not in parameters:
-            raise InputError(f"--grid: {name!r} is not a parameter of {space.source}; "
+            raise InputError(f"grid (--grid): {name!r} is not a parameter of {space.source}; "
                              f"parameters: {sorted(parameters)}")
         values = _grid_values(name, body)
         low, high = parameters[name].low, parameters[name].high
         outside = [v for v in values if not low - 1e-12 <= v <= high + 1e-12]
         if outside:
-            raise InputError(f"--grid: {name} values {outside} are outside its bounds "
+            raise InputError(f"grid (--grid): {name} values {outside} are outside its bounds "
                              f"[{low}, {high}] in {space.source}")
         axes.append(GridAxis(name, values))
     names = [a.name for a in axes]
     if not axes or len(set(names)) != len(names):
-        raise InputError(f"--grid: give each parameter once, at least one; got {names}")
+        raise InputError(f"grid (--grid): give each parameter once, at least one; got {names}")
     return tuple(axes)
 
 
@@ -129,13 +129,13 @@ def _grid_values(name: str, body: str) -> tuple[float, ...]:
             return tuple(round(start + i * step, 12) for i in range(count))
         values = tuple(float(x) for x in body.split(";"))
     except ValueError:
-        raise InputError(f"--grid: {name}={body!r}: need START:STOP:STEP with STEP > 0, "
+        raise InputError(f"grid (--grid): {name}={body!r}: need START:STOP:STEP with STEP > 0, "
                          f"STOP ≥ START and at most {_MAX_AXIS_VALUES} values, or values "
                          "separated by ';'") from None
     if not all(math.isfinite(v) for v in values):
-        raise InputError(f"--grid: {name} values must be finite, got {values}")
+        raise InputError(f"grid (--grid): {name} values must be finite, got {values}")
     if any(b <= a for a, b in itertools.pairwise(values)):  # fig3 needs increasing axes
-        raise InputError(f"--grid: {name} values must be strictly increasing (no repeats), "
+        raise InputError(f"grid (--grid): {name} values must be strictly increasing (no repeats), "
                          f"got {values}")
     return values
 
@@ -596,7 +596,7 @@ def _design_outcomes(spec: SweepSpec, scene: Scene, mechanism: TendonMechanism,
                            f"{grasp_id}: {type(err).__name__}: {err}")
             continue
         traced.append((k, trace))
-    closings = analyse_prepared(mechanism.hand, [t for _, t in traced], prepared,
+    closings = analyze_prepared(mechanism.hand, [t for _, t in traced], prepared,
                                 settings=spec.closing)
     for (k, _), closing in zip(traced, closings, strict=True):
         outcomes[k] = row_outcome(closing, force)

@@ -23,8 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from underact.analysis.approach import Approach
-from underact.analysis.closing import TendonClosing, TendonClosingSettings
-from underact.analysis.closing import analyse_prepared as analyse
+from underact.analysis.closing import TendonClosing, TendonClosingSettings, analyze_prepared
 from underact.analysis.closing import trace_closing as run_closing
 from underact.design.design_file import DesignParameter, DesignSpace
 from underact.design.sweep import (
@@ -199,7 +198,7 @@ def replay(spec: SweepSpec, design: int, grasp: int, *, trajectory: bool = False
         else spec.closing
     trace = run_closing(scene, touch, mechanism, force=spec.closing_force(), settings=settings)
     grasps = row_grasps(trace, mechanism, obj, row_grasp_id(obj, approach, design))
-    closing = analyse(mechanism.hand, [trace], [grasps], settings=spec.closing)[0]
+    closing = analyze_prepared(mechanism.hand, [trace], [grasps], settings=spec.closing)[0]
     final = grasps[0][-1] if trace.final.contacts else None
     return Replay(hand=mechanism.hand, obj=obj, approach=approach, design_values=values,
                   closing=closing, grasp=final)
