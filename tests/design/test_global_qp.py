@@ -311,3 +311,18 @@ def test_an_equality_broken_by_fixed_parameters_is_an_error() -> None:
                           p_rhs=np.array([21 * MM]))  # d is fixed at 20 mm
     with pytest.raises(ProblemDefinitionError, match="cannot hold"):
         solve_global_design([_ray_grasp(rng, 0)], broken)
+
+
+def test_the_result_prints_one_line_and_serialises() -> None:
+    import json
+
+    rng = np.random.default_rng(5)
+    blocks = [_ray_grasp(rng, i) for i in range(6)]
+    result = solve_global_design(blocks, _free_bounds())
+    text = repr(result)
+    assert "\n" not in text and len(text) < 400 and result.status in text
+    document = json.loads(json.dumps(result.to_dict()))
+    np.testing.assert_allclose(document["p_m"], TRUE_P, atol=1e-6 * MM)  # the planted design
+    assert list(document["unbalanced_torque_N_m"]) == [b.id for b in blocks]
+    assert document["objective_N2m2"] == pytest.approx(
+        sum(v ** 2 for v in document["unbalanced_torque_N_m"].values()), abs=1e-15)

@@ -41,7 +41,7 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -177,6 +177,23 @@ class GlobalDesignResult:
     status: str
     solve_time_s: float
     grasp_ids: tuple[str, ...]
+
+    def __repr__(self) -> str:
+        """One line: status, objective, median residual and the design."""
+        median = float(np.median(self.unbalanced_torque)) if self.grasp_ids else float("nan")
+        return (f"GlobalDesignResult({self.status}: objective {self.objective:.4g} N²·m², "
+                f"median unbalanced {median:.4g} N·m over {len(self.grasp_ids)} grasps, "
+                f"p = {np.round(self.p, 6).tolist()} m, k = {np.round(self.k, 6).tolist()} "
+                "N·m/rad)")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form, SI units (the keys name them); per-grasp torques keyed by grasp id."""
+        return {"p_m": self.p.tolist(), "k_N_m_per_rad": self.k.tolist(),
+                "objective_N2m2": self.objective, "status": self.status,
+                "solve_time_s": self.solve_time_s,
+                "unbalanced_torque_N_m": dict(zip(self.grasp_ids,
+                                                  self.unbalanced_torque.tolist(),
+                                                  strict=True))}
 
 
 def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
