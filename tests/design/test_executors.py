@@ -35,6 +35,8 @@ def cpu_task(n: int) -> int:
 def failing_task(n: int) -> int:
     if n == 7:
         raise ValueError(f"bad input {n}")
+    if n > 7:  # the failure's report (a formatted traceback) must not be outrun by tiny tasks
+        time.sleep(0.005)
     return n
 
 
