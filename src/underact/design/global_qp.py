@@ -309,8 +309,6 @@ class _Reduction:
         """The block with the fixed parameters' torques moved into its offsets."""
         route = np.asarray(block.route_matrix, float)
         spring = np.asarray(block.spring_matrix, float)
-        if route.shape[1:] != self.free_p.shape or spring.shape[1:] != self.free_k.shape:
-            return block  # shape errors are reported by _Layout.of
         fixed = 0.0 if block.fixed_torque is None else block.fixed_torque
         return dataclasses.replace(
             block, route_matrix=route[:, self.free_p],
@@ -361,8 +359,7 @@ class _Layout:
     @classmethod
     def of(cls, blocks: Sequence[GraspBlocks], n_p: int, n_k: int) -> _Layout:
         column, beta, limit = 0, [], []
-        for block in blocks:
-            _check_block(block, n_p, n_k)
+        for block in blocks:  # checked by solve_global_design
             beta.append(slice(column, column + block.hand_map.shape[1]))
             column += block.hand_map.shape[1]
         for block in blocks:
@@ -455,8 +452,7 @@ def _grasp_stacks(blocks: Sequence[GraspBlocks], reduced: _Reduction, tendon_for
     Fixed parameters are moved into the offsets, as in :meth:`_Reduction.block`.
     """
     groups: dict[tuple[int, ...], list[int]] = {}
-    for j, block in enumerate(blocks):
-        _check_block(block, reduced.free_p.size, reduced.free_k.size)
+    for j, block in enumerate(blocks):  # checked by solve_global_design
         groups.setdefault((*block.hand_map.shape, block.limit_map.shape[1]), []).append(j)
     return [_grasp_stack([blocks[j] for j in index], np.array(index, dtype=np.intp), reduced,
                          tendon_force, amplitude_sum) for index in groups.values()]
