@@ -4,6 +4,7 @@ agreement of its backends (block-ipm, PIQP, Clarabel)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
@@ -257,17 +258,40 @@ def test_auto_uses_block_ipm_and_falls_back_to_piqp(
         monkeypatch: pytest.MonkeyPatch) -> None:
     blocks = symmetric_pool[0]
     bounds = protocol_bounds(stage=1, optimisation=2)
-    assert solve_global_design(blocks, bounds).status.startswith("solved (block-ipm, ")
+    first = solve_global_design(blocks, bounds)
+    assert (first.backend, first.fallbacks, first.reduced_accuracy) == ("block-ipm", (), False)
+    assert first.status == f"solved (block-ipm, {first.iterations} iterations)"
 
     def broken(*args: object, **kwargs: object) -> None:
         raise SolverError("global design QP: block-ipm reached 60 iterations")
 
     monkeypatch.setattr(global_qp_ipm, "solve_block_qp", broken)
     result = solve_global_design(blocks, bounds)
-    assert result.status == "solved (piqp); block-ipm failed: global design QP: block-ipm " \
-                            "reached 60 iterations"
+    failure = "block-ipm failed: global design QP: block-ipm reached 60 iterations"
+    assert (result.backend, result.fallbacks) == ("piqp", (failure,))
+    assert result.iterations > 0
+    assert result.status == f"solved (piqp, {result.iterations} iterations); {failure}"
+    assert result.to_dict()["fallbacks"] == [failure]
     with pytest.raises(SolverError, match="60 iterations"):
         solve_global_design(blocks, bounds, backend="block-ipm")
+
+
+def test_a_reduced_accuracy_stop_is_reported_as_such(
+        symmetric_pool: tuple[list[GraspBlocks], list[GraspBlocks]],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """block-ipm's looser stop reaches the result's flag, its status and its JSON."""
+    blocks = symmetric_pool[0]
+    bounds = protocol_bounds(stage=1, optimisation=2)
+    real = global_qp_ipm.solve_block_qp
+
+    def loose(*args: Any, **kwargs: Any) -> Any:
+        return dataclasses.replace(real(*args, **kwargs), status="solved to reduced accuracy")
+
+    monkeypatch.setattr(global_qp_ipm, "solve_block_qp", loose)
+    result = solve_global_design(blocks, bounds)
+    assert result.reduced_accuracy and result.backend == "block-ipm"
+    assert result.status.startswith("solved to reduced accuracy (block-ipm, ")
+    assert result.to_dict()["reduced_accuracy"] is True
 
 
 def test_a_grasp_without_force_closure_is_a_solver_error() -> None:

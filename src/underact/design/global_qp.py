@@ -41,7 +41,7 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -161,11 +161,18 @@ class GlobalDesignResult:
         (N,) float, [N·m]: per grasp, the norm of its joint-torque residual at the optimum.
     objective
         [N²·m²]: Σ_j ‖residual_j‖².
-    status
-        The backend's verdict, e.g. ``"solved (block-ipm, 24 iterations)"``; under ``"auto"``
-        it also names a backend that failed before the one that solved.
+    backend
+        The backend that solved: ``"block-ipm"``, ``"piqp"`` or ``"clarabel"``.
+    iterations
+        Its iterations.
+    reduced_accuracy
+        True when block-ipm's steps broke down with the iterate within 100 × its tolerance
+        (:mod:`underact.design._global_qp_ipm`): an optimum, less tightly converged. Every other
+        stop short of an optimum raises :class:`~underact.exceptions.SolverError`.
+    fallbacks
+        Under ``backend="auto"``: why each backend tried before this one failed, in order.
     solve_time_s
-        [s].
+        [s], of the backend that solved.
     grasp_ids
         (N,) the grasps, in order.
     """
@@ -174,9 +181,19 @@ class GlobalDesignResult:
     k: FloatArray
     unbalanced_torque: FloatArray
     objective: float
-    status: str
+    backend: str
+    iterations: int
+    reduced_accuracy: bool = False
+    fallbacks: tuple[str, ...] = ()
     solve_time_s: float
     grasp_ids: tuple[str, ...]
+
+    @property
+    def status(self) -> str:
+        """One phrase, e.g. ``"solved (block-ipm, 24 iterations)"``, then any fallbacks."""
+        solved = "solved to reduced accuracy" if self.reduced_accuracy else "solved"
+        return "; ".join([f"{solved} ({self.backend}, {self.iterations} iterations)",
+                          *self.fallbacks])
 
     def __repr__(self) -> str:
         """One line: status, objective, median residual and the design."""
@@ -190,6 +207,8 @@ class GlobalDesignResult:
         """JSON form, SI units (the keys name them); per-grasp torques keyed by grasp id."""
         return {"p_m": self.p.tolist(), "k_N_m_per_rad": self.k.tolist(),
                 "objective_N2m2": self.objective, "status": self.status,
+                "backend": self.backend, "iterations": self.iterations,
+                "reduced_accuracy": self.reduced_accuracy, "fallbacks": list(self.fallbacks),
                 "solve_time_s": self.solve_time_s,
                 "unbalanced_torque_N_m": dict(zip(self.grasp_ids,
                                                   self.unbalanced_torque.tolist(),
@@ -249,14 +268,14 @@ def solve_global_design(blocks: Sequence[GraspBlocks], bounds: DesignBounds, *,
     bounds = reduced.bounds
     layout = _Layout.of(blocks, len(bounds.p_min), len(bounds.k_min))
     start = time.perf_counter()
-    x, status = _solve_with(backend, layout, blocks, bounds, tendon_force, amplitude_sum,
-                            failures)
+    solved = _solve_with(backend, layout, blocks, bounds, tendon_force, amplitude_sum, failures)
+    x = solved.x
     residual = _residuals(layout, blocks, x, tendon_force)
     p, k = reduced.full(x[layout.p] / _LENGTH_SCALE, x[layout.k] / _STIFFNESS_SCALE)
     return GlobalDesignResult(p=p, k=k, unbalanced_torque=np.array(
         [np.linalg.norm(r) for r in residual]), objective=float(sum(r @ r for r in residual)),
-        status=status, solve_time_s=time.perf_counter() - start,
-        grasp_ids=tuple(b.id for b in blocks))
+        backend=solved.backend, iterations=solved.iterations, fallbacks=tuple(failures),
+        solve_time_s=time.perf_counter() - start, grasp_ids=tuple(b.id for b in blocks))
 
 
 _BACKENDS = ("auto", "block-ipm", "piqp", "clarabel")
@@ -264,20 +283,26 @@ _BACKENDS = ("auto", "block-ipm", "piqp", "clarabel")
 
 def _solve_with(backend: str, layout: _Layout, blocks: Sequence[GraspBlocks],
                 bounds: DesignBounds, tendon_force: float, amplitude_sum: float | None,
-                failures: list[str]) -> tuple[FloatArray, str]:
-    """``auto`` (after block-ipm's ``failures``): PIQP, and Clarabel if PIQP stops short."""
+                failures: list[str]) -> _Solved:
+    """``auto`` after block-ipm: PIQP, then Clarabel if PIQP stops short (``failures`` grows)."""
     if backend != "auto":
         return _solve(layout, blocks, bounds, tendon_force, amplitude_sum, backend)
     try:
-        x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "piqp")
+        return _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "piqp")
     except SolverError as first:
         failures.append(f"piqp failed: {first}")
-        try:
-            x, status = _solve(layout, blocks, bounds, tendon_force, amplitude_sum,
-                               "clarabel")
-        except SolverError as error:
-            raise SolverError("; ".join([*failures, str(error)])) from error
-    return x, "; ".join([status, *failures])
+    try:
+        return _solve(layout, blocks, bounds, tendon_force, amplitude_sum, "clarabel")
+    except SolverError as error:
+        raise SolverError("; ".join([*failures, str(error)])) from error
+
+
+class _Solved(NamedTuple):
+    """A sparse backend's optimum: the scaled variables, who solved, in how many iterations."""
+
+    x: FloatArray
+    backend: str
+    iterations: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -401,7 +426,7 @@ def _check_block(block: GraspBlocks, n_p: int, n_k: int) -> None:
 
 def _solve(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,
            tendon_force: float, amplitude_sum: float | None,
-           backend: str) -> tuple[FloatArray, str]:
+           backend: str) -> _Solved:
     equality, rhs = _equalities(layout, blocks, bounds, tendon_force, amplitude_sum)
     lower, upper = _box(layout, bounds)
     general, general_upper = _general_inequalities(layout, bounds)
@@ -441,7 +466,8 @@ def _solve_stacked(blocks: Sequence[GraspBlocks], reduced: _Reduction, tendon_fo
     p, k = reduced.full(z[:n_p] / _LENGTH_SCALE, z[n_p:] / _STIFFNESS_SCALE)
     return GlobalDesignResult(
         p=p, k=k, unbalanced_torque=torque, objective=float(torque @ torque),
-        status=f"{solution.status} (block-ipm, {solution.iterations} iterations)",
+        backend="block-ipm", iterations=solution.iterations,
+        reduced_accuracy=solution.status != "solved",
         solve_time_s=time.perf_counter() - start, grasp_ids=tuple(b.id for b in blocks))
 
 
@@ -514,7 +540,7 @@ def _hessian(layout: _Layout) -> sp.csc_matrix:
 
 def _solve_piqp(layout: _Layout, equality: sp.csc_matrix, rhs: FloatArray, lower: FloatArray,
                 upper: FloatArray, general: sp.csc_matrix | None,
-                general_upper: FloatArray | None) -> tuple[FloatArray, str]:
+                general_upper: FloatArray | None) -> _Solved:
     import piqp
 
     solver = piqp.SparseSolver()
@@ -527,12 +553,13 @@ def _solve_piqp(layout: _Layout, equality: sp.csc_matrix, rhs: FloatArray, lower
     raw = solver.solve()
     if raw != piqp.PIQP_SOLVED:
         raise SolverError(f"global design QP: PIQP stopped with status {raw}")
-    return np.asarray(solver.result.x, dtype=float), "solved (piqp)"
+    return _Solved(np.asarray(solver.result.x, dtype=float), "piqp",
+                   int(solver.result.info.iter))
 
 
 def _solve_clarabel(layout: _Layout, equality: sp.csc_matrix, rhs: FloatArray,
                     lower: FloatArray, upper: FloatArray, general: sp.csc_matrix | None,
-                    general_upper: FloatArray | None) -> tuple[FloatArray, str]:
+                    general_upper: FloatArray | None) -> _Solved:
     import clarabel
 
     n = layout.width
@@ -559,7 +586,7 @@ def _solve_clarabel(layout: _Layout, equality: sp.csc_matrix, rhs: FloatArray,
     status = str(solution.status)
     if "Solved" not in status or "Almost" in status:
         raise SolverError(f"global design QP: Clarabel stopped with status {status}")
-    return np.asarray(solution.x), f"{status.lower()} (clarabel)"
+    return _Solved(np.asarray(solution.x, dtype=float), "clarabel", int(solution.iterations))
 
 
 def _equalities(layout: _Layout, blocks: Sequence[GraspBlocks], bounds: DesignBounds,
