@@ -157,6 +157,36 @@ def test_malformed_mjcf_string_names_its_source() -> None:
         underact.Hand.from_xml_string(_BAD_HANDS["free-joint"], source="<my hand>")
 
 
+PUBLIC_HAND_ATTRIBUTES = ("source", "base_body", "joint_names", "joint_types", "body_names",
+                          "tendon_names", "actuation")
+
+
+@pytest.mark.parametrize("name", PUBLIC_HAND_ATTRIBUTES)
+def test_a_loaded_hands_attributes_are_read_only(hand: underact.Hand, pinch: underact.Grasp,
+                                                 name: str) -> None:
+    """A hand is shared by pickled tasks and caches, so an edit would leak into other work."""
+    before = getattr(hand, name)
+    with pytest.raises(AttributeError, match=f"Hand.{name} is read-only"):
+        setattr(hand, name, ())
+    with pytest.raises(AttributeError, match="read-only"):
+        delattr(hand, name)
+    assert getattr(hand, name) is before
+    with pytest.raises(AttributeError, match="read-only"):
+        hand.new_attribute = 1  # type: ignore[attr-defined]
+    fresh = underact.load_demo()[0]
+    after, reference = (underact.analyze_grasp(h, pinch, actuation=GIVEN) for h in (hand, fresh))
+    assert after.verdict is reference.verdict
+    np.testing.assert_array_equal(after.contact_forces, reference.contact_forces)
+
+
+def test_a_loaded_hands_arrays_are_read_only(hand: underact.Hand) -> None:
+    for array in (hand.joint_ranges, hand.joint_stiffness, hand.spring_reference):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0.0
+    variant = hand.with_parameters(stiffness={DEMO_JOINTS[0]: 2 * hand.joint_stiffness[0]})
+    assert variant.joint_stiffness[0] == 2 * hand.joint_stiffness[0]
+
+
 # ----------------------------------------------------------------------------- names
 
 

@@ -143,6 +143,8 @@ class Hand:
     """A compliant tendon hand loaded from MJCF.
 
     Not thread-safe: it owns one ``MjData`` scratch buffer. Use one ``Hand`` per thread/process.
+    Immutable: its attributes are read-only and its arrays are read-only views; a design change
+    is a new hand (:meth:`with_parameters`).
 
     Parameters
     ----------
@@ -183,6 +185,20 @@ class Hand:
         self._tendon_pattern = self._sparse_tendon_pattern()
         self._views = _MuJoCoViews(model.body_pos, model.body_quat, self._data.qpos,
                                    self._data.ten_J)
+        self._sealed = True
+
+    def __setattr__(self, name: str, value: object) -> None:
+        """Public attributes are fixed once loaded: a hand is shared (pickled tasks, caches)."""
+        if not name.startswith("_") and getattr(self, "_sealed", False):
+            raise AttributeError(f"Hand.{name} is read-only; make a design variant with "
+                                 "Hand.with_parameters(...) or load another MJCF")
+        object.__setattr__(self, name, value)
+
+    def __delattr__(self, name: str) -> None:
+        """Public attributes cannot be removed either (:meth:`__setattr__`)."""
+        if not name.startswith("_"):
+            raise AttributeError(f"Hand.{name} is read-only")
+        object.__delattr__(self, name)
 
     # ------------------------------------------------------------------ loading
     @classmethod
