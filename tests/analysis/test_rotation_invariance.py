@@ -1,4 +1,4 @@
-"""Rotating a whole scene (hand base, contacts, object) changes no verdict and no residual.
+"""Rotating a whole scene (hand base, contacts, object) changes no verdict, residual or ε.
 
 The friction polygons are fixed to the hand base (docs/conventions.md). With tangents from the
 world axes, the 8-edge polygons turned against the contacts when the scene turned, and marginal
@@ -12,6 +12,7 @@ import pytest
 
 import underact
 from underact.analysis.pools import PoolSettings, generate_pool
+from underact.analysis.quality import grasp_quality, quality_of_grasp
 from underact.model.builtin_hands import load_hand
 from underact.model.grasp import Contact, Grasp, GraspObject
 from underact.model.household import builtin_object
@@ -63,3 +64,42 @@ def test_rotating_the_scene_changes_no_verdict(pool: tuple[underact.Hand, list[G
                 np.testing.assert_allclose(after.residual_force,
                                            rotation @ before.residual_force,
                                            atol=1e-9 * before.actuation_scale)
+
+
+def test_rotating_the_scene_changes_no_epsilon(pool: tuple[underact.Hand, list[Grasp]]) -> None:
+    """ε (the pool filter) uses the same base-fixed polygons as the analysis."""
+    _, grasps = pool
+    reference = [quality_of_grasp(g) for g in grasps]
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        rotation = _random_rotation(rng)
+        for grasp, before in zip(grasps, reference, strict=True):
+            after = quality_of_grasp(_rotated(grasp, rotation))
+            assert after.force_closure is before.force_closure, grasp.id
+            assert after.epsilon_l1 == pytest.approx(before.epsilon_l1, rel=1e-6)
+            assert after.epsilon_linf == pytest.approx(before.epsilon_linf, rel=1e-6)
+
+
+def test_raw_points_take_the_axes_of_their_frame(pool: tuple[underact.Hand, list[Grasp]]) -> None:
+    """Raw contacts with the base's axes give the grasp's ε; a turned scene, turned axes."""
+    grasp = pool[1][0]
+    rotation = _random_rotation(np.random.default_rng(8))
+    turned = _rotated(grasp, rotation)
+
+    def raw(g: Grasp, axes: np.ndarray) -> float:
+        return grasp_quality(g.contact_points, g.contact_normals, g.contact_mu,
+                             center_of_mass=g.object.center_of_mass, rho=g.object.rho,
+                             axes=axes).epsilon_l1
+
+    expected = quality_of_grasp(grasp).epsilon_l1
+    assert raw(grasp, grasp.base_pose.rotation) == pytest.approx(expected, rel=1e-12)
+    assert raw(turned, rotation @ grasp.base_pose.rotation) == pytest.approx(expected, rel=1e-6)
+
+
+@pytest.mark.parametrize("axes", [np.eye(2), np.diag([1.0, 1.0, -1.0]), 2 * np.eye(3),
+                                  np.full((3, 3), np.nan)], ids=["shape", "mirror", "scaled",
+                                                                  "nan"])
+def test_axes_must_be_a_rotation(axes: np.ndarray) -> None:
+    with pytest.raises(underact.ProblemDefinitionError, match="axes must be"):
+        grasp_quality(np.zeros((3, 3)) + np.eye(3), -np.eye(3), 0.5,
+                      center_of_mass=np.zeros(3), rho=0.05, axes=axes)

@@ -86,7 +86,7 @@ class _Contacts:
 def contact_wrenches(points: FloatArray, normals: FloatArray, mu: float | FloatArray, *,
                      center_of_mass: FloatArray, rho: float, num_edges: int = 8,
                      torsional_mu: float | FloatArray | None = None,
-                     planar: bool = False) -> FloatArray:
+                     planar: bool = False, axes: FloatArray | None = None) -> FloatArray:
     """Edge wrenches of every contact, per unit normal force.
 
     Parameters
@@ -108,6 +108,11 @@ def contact_wrenches(points: FloatArray, normals: FloatArray, mu: float | FloatA
         None, scalar or (k,) float, [m], ≥ 0: soft-finger torsion (spatial only).
     planar
         Work in the x–y plane with wrenches (f_x, f_y, τ_z/ρ).
+    axes
+        (3, 3) float, world, spatial only: a rotation whose columns are the axes the friction
+        polygons' tangents are chosen from — the hand base's (``Pose.rotation``), which makes
+        ε independent of how the whole scene is placed in the world. None: the world axes
+        (docs/conventions.md).
 
     Returns
     -------
@@ -124,19 +129,20 @@ def contact_wrenches(points: FloatArray, normals: FloatArray, mu: float | FloatA
         Non-finite points or centre, non-unit or non-finite normals.
     """
     data = _validate(points, normals, mu, torsional_mu, center_of_mass, rho, planar)
-    return _per_contact(*_edge_wrenches(data, num_edges))
+    return _per_contact(*_edge_wrenches(data, num_edges, _axes(axes, planar)))
 
 
 def grasp_quality(points: FloatArray, normals: FloatArray, mu: float | FloatArray, *,
                   center_of_mass: FloatArray, rho: float, num_edges: int = 8,
                   torsional_mu: float | FloatArray | None = None, planar: bool = False,
                   tolerance: float = 1e-9, linf: bool = True,
-                  linf_min_epsilon_l1: float = 0.0) -> GraspQuality:
+                  linf_min_epsilon_l1: float = 0.0,
+                  axes: FloatArray | None = None) -> GraspQuality:
     """Force closure and ε (L1 and L∞) of a set of contacts.
 
     Parameters
     ----------
-    points, normals, mu, center_of_mass, rho, num_edges, torsional_mu, planar
+    points, normals, mu, center_of_mass, rho, num_edges, torsional_mu, planar, axes
         See :func:`contact_wrenches`.
     tolerance
         ≥ 0, dimensionless: force closure needs ``ε_1 > tolerance``.
@@ -155,7 +161,8 @@ def grasp_quality(points: FloatArray, normals: FloatArray, mu: float | FloatArra
     Raises
     ------
     ProblemDefinitionError
-        Bad shapes or coefficients (see :func:`contact_wrenches`), tolerance < 0.
+        Bad shapes or coefficients (see :func:`contact_wrenches`), tolerance < 0, ``axes`` not
+        a rotation or given in planar mode.
     GeometryError
         Non-finite geometry, non-unit normals.
     SolverError
@@ -165,7 +172,7 @@ def grasp_quality(points: FloatArray, normals: FloatArray, mu: float | FloatArra
     if not (0.0 <= tolerance < np.inf):
         raise ProblemDefinitionError(f"tolerance must be finite and >= 0, got {tolerance}")
     data = _validate(points, normals, mu, torsional_mu, center_of_mass, rho, planar)
-    wrenches, index = _edge_wrenches(data, num_edges)
+    wrenches, index = _edge_wrenches(data, num_edges, _axes(axes, planar))
     return _quality(wrenches, index, tolerance, linf, linf_min_epsilon_l1)
 
 
@@ -173,14 +180,16 @@ def quality_of_grasp(grasp: Grasp, *, num_edges: int = 8, tolerance: float = 1e-
                      linf: bool = True, linf_min_epsilon_l1: float = 0.0) -> GraspQuality:
     """Spatial :func:`grasp_quality` of a :class:`~underact.model.grasp.Grasp`.
 
-    Uses its contact points, normals, μ, torsional μ and its object's centre of mass and ρ.
-    Raises what :func:`grasp_quality` raises.
+    Uses its contact points, normals, μ, torsional μ, its object's centre of mass and ρ, and
+    its hand base's axes for the friction polygons, as the equilibrium analysis does. Raises
+    what :func:`grasp_quality` raises.
     """
     return grasp_quality(grasp.contact_points, grasp.contact_normals, grasp.contact_mu,
                          center_of_mass=grasp.object.center_of_mass, rho=grasp.object.rho,
                          num_edges=num_edges, torsional_mu=grasp.contact_torsional_mu,
                          tolerance=tolerance, linf=linf,
-                         linf_min_epsilon_l1=linf_min_epsilon_l1)
+                         linf_min_epsilon_l1=linf_min_epsilon_l1,
+                         axes=grasp.base_pose.rotation)
 
 
 def grasp_qualities(grasps: Iterable[Grasp], *, num_edges: int = 8,
@@ -261,7 +270,25 @@ def _coefficients(value: float | FloatArray, k: int, what: str) -> FloatArray:
 # ----------------------------------------------------------------------------- wrenches
 
 
-def _edge_wrenches(data: _Contacts, num_edges: int) -> tuple[FloatArray, IntArray]:
+def _axes(axes: FloatArray | None, planar: bool) -> FloatArray | None:
+    """``axes`` checked: None, or a (3, 3) rotation (spatial only)."""
+    if axes is None:
+        return None
+    if planar:
+        raise ProblemDefinitionError("axes choose spatial friction-polygon tangents; the planar "
+                                     "cone has none")
+    rotation = np.asarray(axes, dtype=float)
+    if rotation.shape != (3, 3) or not np.all(np.isfinite(rotation)):
+        raise ProblemDefinitionError(f"axes must be a finite (3, 3) rotation, got shape "
+                                     f"{rotation.shape}")
+    if not (np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6)
+            and np.linalg.det(rotation) > 0):
+        raise ProblemDefinitionError("axes must be a rotation: orthonormal columns, det +1")
+    return rotation
+
+
+def _edge_wrenches(data: _Contacts, num_edges: int,
+                   axes: FloatArray | None) -> tuple[FloatArray, IntArray]:
     """(g, d) dimensionless edge wrenches about the centre of mass, and their (g,) contacts."""
     if isinstance(num_edges, bool) or not isinstance(num_edges, int | np.integer):
         raise ProblemDefinitionError(f"num_edges must be an integer, got {num_edges!r}")
@@ -269,7 +296,7 @@ def _edge_wrenches(data: _Contacts, num_edges: int) -> tuple[FloatArray, IntArra
         raise ProblemDefinitionError(f"friction cones need at least 3 edges, got {num_edges}")
     if data.points.shape[1] == 2:
         return _planar_wrenches(data)
-    frames = compute_contact_frames(data.normals)
+    frames = compute_contact_frames(data.normals, axes)
     generators, index = build_contact_generators(frames, data.mu, data.torsional_mu,
                                                  num_edges=int(num_edges))
     grasp_map = build_grasp_map(generators, data.points[index], data.center, data.rho)
