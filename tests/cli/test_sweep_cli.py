@@ -277,6 +277,42 @@ def test_a_hand_file_with_the_builtin_design_gives_the_builtin_rows(
     assert _rows(out) == _rows(small_reference)
 
 
+def test_sweep_spec_builds_from_python_what_the_command_line_builds(
+        hand_files: tuple[Path, Path]) -> None:
+    """Files, or the same things loaded: the inputs the store hashes are the CLI's."""
+    from underact.cli.sweep_run import build_spec
+    from underact.design.design_file import load_design
+    from underact.design.sweep_run import sweep_spec
+    from underact.model.hand import Hand
+    from underact.model.objects import get_object
+
+    hand, design = hand_files
+    cli = build_spec(str(hand), design=design, grid=SMALL_GRID, objects="glass,mug",
+                     approaches="4", force=None)
+    from_files = sweep_spec(hand, design, SMALL_GRID, ["glass", "mug"], approaches_per_object=4)
+    space = load_design(design)
+    loaded = sweep_spec(Hand.from_file(hand), space, from_files.grid,
+                        [get_object("glass"), get_object("mug")], approaches_per_object=4)
+    assert from_files.inputs() == cli.inputs()
+    assert loaded.inputs() == cli.inputs()
+
+
+@pytest.mark.parametrize(("objects", "options", "message"), [
+    ("glass", {}, "must be a list"),
+    ([3], {}, "got int"),
+    (["no-such-object"], {}, "no-such-object"),
+    (["glass"], {"approaches": 4}, "unknown option"),
+], ids=["one-string", "not-an-object", "unknown-object", "unknown-option"])
+def test_sweep_spec_names_what_is_wrong(hand_files: tuple[Path, Path], objects: Any,
+                                        options: dict[str, Any], message: str) -> None:
+    from underact.design.sweep_run import sweep_spec
+    from underact.exceptions import InputError
+
+    hand, design = hand_files
+    with pytest.raises(InputError, match=message):
+        sweep_spec(hand, design, SMALL_GRID, objects, **options)
+
+
 # ---------------------------------------------------------------------------- bad input
 BAD_INPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "resume-other-approaches": (

@@ -10,7 +10,7 @@ then reads the store in batches.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -18,11 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from underact.design.design_file import DesignSpace, load_design
 from underact.design.executors import executor_slots, stream_results
 from underact.design.store import Column, SweepStore, inputs_hash
 from underact.design.sweep import (
     DESIGNS_PER_TASK,
     ApproachPool,
+    GridAxis,
+    ObjectSpec,
     SweepSpec,
     SweepTask,
     TouchTask,
@@ -30,14 +33,19 @@ from underact.design.sweep import (
     block_touches,
     check_designs,
     evaluate_task,
+    parse_grid,
     result_columns,
     sweep_tasks,
     touch_tasks,
 )
+from underact.exceptions import InputError
+from underact.model.hand import Hand
+from underact.model.objects import MeshObject, get_object
 from underact.model.pose import Pose
 from underact.typed import FloatArray, IntArray
 
-__all__ = ["SweepRun", "SweepScores", "open_sweep_store", "run_sweep", "score_sweep", "spec_pool"]
+__all__ = ["SweepRun", "SweepScores", "open_sweep_store", "run_sweep", "score_sweep", "spec_pool",
+           "sweep_spec"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -116,6 +124,64 @@ class SweepScores:
                                                 strict=True))}
                             for i, d in enumerate(self.designs)],
                 "missed": int(self.missed.sum()), "errors": int(self.errors.sum())}
+
+
+def sweep_spec(hand: Hand | str | Path, design: DesignSpace | str | Path,
+               grid: str | Sequence[GridAxis],
+               objects: Sequence[str | Path | MeshObject | ObjectSpec], **options: Any,
+               ) -> SweepSpec:
+    """The :class:`SweepSpec` of a hand's sweep, from files or loaded objects, in one call.
+
+    What ``underact sweep HAND.xml --design DESIGN.toml --grid GRID --objects A,B`` builds::
+
+        spec = sweep_spec("hand.xml", "design.toml", "distal_arm=0.004:0.008:0.002",
+                          ["can", "mug.stl"], approaches_per_object=50)
+
+    Parameters
+    ----------
+    hand
+        A :class:`~underact.model.hand.Hand`, or its MJCF/URDF file.
+    design
+        A :class:`~underact.design.design_file.DesignSpace`, or its TOML file.
+    grid
+        A grid text (``"name=START:STOP:STEP,other=A;B"``, :func:`parse_grid`) or its axes.
+    objects
+        Built-in names, mesh files (metres; load a millimetre mesh with
+        ``get_object(path, unit="mm")`` and pass the object), loaded objects or specs.
+    options
+        The other :class:`SweepSpec` fields (``approaches_per_object``, ``rolls``, ``force``,
+        ``closing``, ``block``).
+
+    Raises
+    ------
+    InputError
+        A file that does not load, a grid that does not fit the design space, an unknown
+        object, no objects, or an unknown option (each message names it).
+    """
+    fields = set(SweepSpec.__dataclass_fields__) - {"hand", "space", "grid", "objects"}
+    unknown = sorted(set(options) - fields)
+    if unknown:
+        raise InputError(f"sweep_spec: unknown option(s) {unknown}; use {sorted(fields)}")
+    if isinstance(objects, str | Path | MeshObject | ObjectSpec):
+        raise InputError("sweep_spec: objects must be a list of names, files or objects, "
+                         f"got one {type(objects).__name__}")
+    hand = hand if isinstance(hand, Hand) else Hand.from_file(hand)
+    space = design if isinstance(design, DesignSpace) else load_design(design)
+    axes = parse_grid(grid, space) if isinstance(grid, str) else tuple(grid)
+    return SweepSpec(hand=hand, space=space, grid=axes,
+                     objects=tuple(_object_spec(o) for o in objects), **options)
+
+
+def _object_spec(given: str | Path | MeshObject | ObjectSpec) -> ObjectSpec:
+    """A sweep object: built-in name or mesh file (loaded to hash it), object or spec."""
+    if isinstance(given, ObjectSpec):
+        return given
+    if isinstance(given, MeshObject):
+        return ObjectSpec.of(given, given.source.removeprefix("builtin:"))
+    if not isinstance(given, str | Path):
+        raise InputError(f"sweep_spec: an object is a built-in name, a mesh file, a MeshObject "
+                         f"or an ObjectSpec, got {type(given).__name__}")
+    return ObjectSpec.of(get_object(given), str(given))
 
 
 def open_sweep_store(spec: SweepSpec, path: Path, *, resume: bool) -> SweepStore:
