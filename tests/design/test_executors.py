@@ -211,17 +211,18 @@ def test_stopping_early_cancels_pending_tasks() -> None:
 
 
 def test_keyboard_interrupt_stops_running_processes_without_waiting() -> None:
+    """And winds the pool down before it returns: its manager thread has ended (when it was
+    still closing its wake-up pipe at interpreter exit, CPython printed "Bad file descriptor")."""
     start = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
         with open_executor(workers=2) as executor:
             futures = [executor.submit(time.sleep, 60) for _ in range(4)]
             time.sleep(0.5)  # let two of them start
             processes = list(executor._processes.values())  # type: ignore[attr-defined]
+            manager = executor._executor_manager_thread  # type: ignore[attr-defined]
             raise KeyboardInterrupt
     assert time.monotonic() - start < 10
-    settle = time.monotonic() + 5.0  # the pool's manager thread marks the killed tasks broken
-    while not all(f.done() for f in futures) and time.monotonic() < settle:
-        time.sleep(0.05)
+    assert not manager.is_alive()
     assert all(f.done() for f in futures)
     assert not any(p.is_alive() for p in processes)
 

@@ -150,8 +150,14 @@ def _process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
 
 
 def _abort_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel pending tasks and stop the worker processes (running tasks cannot be cancelled)."""
+    """Cancel pending tasks and stop the worker processes (running tasks cannot be cancelled).
+
+    Then wait for the pool's manager thread to end: it closes its wake-up pipe as it goes, and
+    at interpreter exit CPython (3.11) writes to that pipe unguarded, so an exit racing the
+    close printed ``OSError: [Errno 9] Bad file descriptor`` after a Ctrl-C.
+    """
     processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
@@ -161,6 +167,8 @@ def _abort_pool(pool: ProcessPoolExecutor) -> None:
         while process.is_alive() and time.monotonic() < deadline:
             time.sleep(0.01)  # the pool's manager thread may have reaped it first: let it
             # record the exit status (until then the process only looks alive)
+    if manager is not None:
+        manager.join(timeout=max(0.0, deadline - time.monotonic()))
 
 
 @contextmanager
