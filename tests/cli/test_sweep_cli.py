@@ -147,6 +147,33 @@ def _signalled(args: Sequence[object], store: Path, log: Path,
     return process
 
 
+@pytest.mark.parametrize("raised", ["interrupt", "import-error-from-interrupt"])
+def test_an_interrupt_however_it_arrives_is_reported_as_one(
+        tmp_path: Path, raised: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """A Ctrl-C during a C extension's import (matplotlib's contourpy, while fig3 is drawn)
+    reaches Python as an ImportError caused by the KeyboardInterrupt."""
+    import typer
+
+    from underact.cli.sweep_run import EXIT_INTERRUPTED, _note_on_interrupt
+
+    def interrupted() -> None:
+        if raised == "interrupt":
+            raise KeyboardInterrupt
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as interrupt:
+            raise ImportError("initialization failed") from interrupt
+
+    with pytest.raises(typer.Exit) as info:
+        with _note_on_interrupt(tmp_path / "results.sqlite"):
+            interrupted()
+    assert info.value.exit_code == EXIT_INTERRUPTED
+    assert "interrupted: nothing is stored" in capsys.readouterr().err
+    with pytest.raises(ImportError):  # an ImportError of its own is not an interrupt
+        with _note_on_interrupt(tmp_path / "results.sqlite"):
+            raise ImportError("no module")
+
+
 # ---------------------------------------------------------------------------- help
 def test_sweep_help_explains_resume_scheduler_and_the_grid() -> None:
     text = _ok(_invoke("sweep", "--help")).stdout

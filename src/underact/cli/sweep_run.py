@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import typer
@@ -141,18 +141,38 @@ def _note_on_interrupt(store_path: Path) -> Iterator[None]:
     """
     try:
         yield
+    except Exception as error:  # a Ctrl-C during a C extension's import arrives as ImportError
+        if not _caused_by_interrupt(error):
+            raise
+        _say_what_is_stored(store_path)
     except KeyboardInterrupt:
-        from underact.design.store import SweepStore
+        _say_what_is_stored(store_path)
 
-        try:
-            with SweepStore.open_read_only(store_path) as store:
-                stored = f"{store.count()} evaluations are"
-        except (InputError, sqlite3.Error):
-            stored = "nothing is"
-        Console(stderr=True).print(f"interrupted: {stored} stored in {store_path}; the same "
-                                   "command with --resume continues from there",
-                                   highlight=False, markup=False, soft_wrap=True)
-        raise typer.Exit(EXIT_INTERRUPTED) from None
+
+def _caused_by_interrupt(error: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in ``error``'s chain of causes and contexts."""
+    seen: set[int] = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__  # type: ignore[assignment]
+    return False
+
+
+def _say_what_is_stored(store_path: Path) -> NoReturn:
+    """The interrupted command's last words (:func:`_note_on_interrupt`)."""
+    from underact.design.store import SweepStore
+
+    try:
+        with SweepStore.open_read_only(store_path) as store:
+            stored = f"{store.count()} evaluations are"
+    except (InputError, sqlite3.Error):
+        stored = "nothing is"
+    Console(stderr=True).print(f"interrupted: {stored} stored in {store_path}; the same "
+                               "command with --resume continues from there",
+                               highlight=False, markup=False, soft_wrap=True)
+    raise typer.Exit(EXIT_INTERRUPTED) from None
 
 
 def _whole_space_grid(space: Any) -> str:
