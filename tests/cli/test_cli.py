@@ -524,3 +524,52 @@ def test_a_grasp_file_made_for_another_hand_warns(tmp_path):
     assert result.exit_code == 0
     assert "another version of the hand" in result.stderr
     json.loads(result.stdout)  # the warning does not pollute the JSON on stdout
+
+
+def _interrupt_then(error: BaseException | None) -> None:
+    """Raise ``error`` while handling a KeyboardInterrupt (or the interrupt itself)."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as interrupt:
+        if error is None:
+            raise
+        raise error from interrupt
+
+
+@pytest.mark.parametrize(("raised", "code", "said"), [
+    (None, 130, "interrupted"),
+    (ImportError("initialization failed"), 130, "interrupted"),
+    (underact.InputError("a reason"), 130, "interrupted"),
+])
+def test_a_ctrl_c_in_any_command_is_one_line_and_exit_130(
+        raised: BaseException | None, code: int, said: str,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import typer
+
+    from underact.cli.common import guard
+
+    with pytest.raises(typer.Exit) as info:
+        guard(lambda: _interrupt_then(raised))
+    assert info.value.exit_code == code
+    assert capsys.readouterr().err == f"{said}\n"
+
+
+def test_a_commands_own_exit_and_errors_are_not_taken_for_interrupts(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import typer
+
+    from underact.cli.common import EXIT_NOT_STABLE, guard
+
+    with pytest.raises(typer.Exit) as info:  # e.g. the sweep's own note, raised after a Ctrl-C
+        guard(lambda: _interrupt_then(typer.Exit(EXIT_NOT_STABLE)))
+    assert info.value.exit_code == EXIT_NOT_STABLE
+    with pytest.raises(typer.Exit) as info:
+
+        def fails() -> None:
+            raise underact.InputError("a reason")
+
+        guard(fails)
+    assert info.value.exit_code == 1
+    assert capsys.readouterr().err == "error: InputError: a reason\n"
+    with pytest.raises(ImportError):
+        guard(lambda: (_ for _ in ()).throw(ImportError("no module")))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import warnings
 from pathlib import Path
-from typing import Annotated, Any, TextIO
+from typing import Annotated, Any, NoReturn, TextIO
 
 import typer
 from rich.console import Console
@@ -22,6 +22,7 @@ from underact.exceptions import InputError, UnderactError
 from underact.warnings import UnderactWarning
 
 EXIT_ERROR, EXIT_NOT_STABLE = 1, 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 HandArgument = Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")]
 STATE: dict[str, bool] = {"debug": False}
 
@@ -30,19 +31,47 @@ def guard(run: Any) -> None:
     """Run a command body; an UnderactError becomes exit code 1 with a one-line message.
 
     Meanwhile underact's warnings print as one ``warning: Type: message`` line on stderr, like
-    its errors (Python's default adds the file, line and source line that raised them).
+    its errors (Python's default adds the file, line and source line that raised them). A
+    Ctrl-C is one ``interrupted`` line and exit code :data:`EXIT_INTERRUPTED` (the sweep and
+    the search say first what their store holds).
     """
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             code = run()
     except UnderactError as err:
+        if caused_by_interrupt(err):
+            _interrupted()
         if STATE["debug"]:
             raise
         print_error(err)
         raise typer.Exit(EXIT_ERROR) from None
+    except KeyboardInterrupt:
+        _interrupted()
+    except (typer.Exit, typer.Abort, typer.TyperException):  # the command's own exit
+        raise
+    except Exception as err:  # a Ctrl-C during a C extension's import arrives as ImportError
+        if not caused_by_interrupt(err):
+            raise
+        _interrupted()
     if code:
         raise typer.Exit(code)
+
+
+def _interrupted() -> NoReturn:
+    sys.stderr.write("interrupted\n")
+    raise typer.Exit(EXIT_INTERRUPTED) from None
+
+
+def caused_by_interrupt(error: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in ``error``'s chain of causes and contexts."""
+    seen: set[int] = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__  # type: ignore[assignment]
+    return False
 
 
 _PYTHON_SHOW_WARNING = warnings.showwarning

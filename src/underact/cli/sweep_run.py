@@ -20,7 +20,7 @@ from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.checks import make_run_folder
-from underact.cli.common import console, eta_progress
+from underact.cli.common import EXIT_INTERRUPTED, caused_by_interrupt, console, eta_progress
 from underact.design.store import lock_file
 from underact.design.sweep import (
     DESIGNS_PER_TASK,
@@ -129,7 +129,6 @@ def _given_objects(names: tuple[str, ...], unit: str, mu: float | None,
                                           mu=mu), name) for name in names)
 
 
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 
 
 @contextmanager
@@ -141,23 +140,14 @@ def _note_on_interrupt(store_path: Path) -> Iterator[None]:
     """
     try:
         yield
+    except (typer.Exit, typer.Abort, typer.TyperException):
+        raise
     except Exception as error:  # a Ctrl-C during a C extension's import arrives as ImportError
-        if not _caused_by_interrupt(error):
+        if not caused_by_interrupt(error):
             raise
         _say_what_is_stored(store_path)
     except KeyboardInterrupt:
         _say_what_is_stored(store_path)
-
-
-def _caused_by_interrupt(error: BaseException) -> bool:
-    """Whether a KeyboardInterrupt is in ``error``'s chain of causes and contexts."""
-    seen: set[int] = set()
-    while error is not None and id(error) not in seen:
-        if isinstance(error, KeyboardInterrupt):
-            return True
-        seen.add(id(error))
-        error = error.__cause__ or error.__context__  # type: ignore[assignment]
-    return False
 
 
 def _say_what_is_stored(store_path: Path) -> NoReturn:
