@@ -207,6 +207,42 @@ def test_sigkill_then_resume_gives_the_rows_of_an_uninterrupted_run(
     assert run["scores"] == reference["scores"] and run["inputs"] == reference["inputs"]
 
 
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (Linux /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:  # gone meanwhile
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_workers_of_a_killed_driver_exit_and_resume_is_not_locked_out(
+        tmp_path: Path, big_reference: Path) -> None:
+    """SIGKILL to the driver alone (``kill -9 PID``, the OOM killer): nobody stops its workers,
+    which used to run on forever holding the store's lock, so that --resume was refused."""
+    out, log = tmp_path / "orphaned", tmp_path / "orphaned.log"
+    store = out / "results.sqlite"
+    process = _start(["sweep", "sdm", "--out", out, *BIG, "--workers", 2], log)
+    try:
+        _wait_for_rows(store, process, log)
+        workers = _children(process.pid)
+        assert len(workers) == 2, workers
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(timeout=30)
+        _wait_until_group_is_gone(process.pid, timeout=15.0)  # the workers poll every second
+    finally:
+        _kill_group(process)
+    _ok(_invoke("sweep", "sdm", "--out", out, *BIG, "--workers", 2, "--resume"))
+    assert _rows(out) == _rows(big_reference)
+
+
 @pytest.mark.slow
 def test_ctrl_c_says_what_is_stored_and_resume_finishes_it(tmp_path: Path,
                                                            big_reference: Path) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from underact.design import store as store_module
 from underact.design.store import (
     FORMAT_VERSION,
     Column,
@@ -369,6 +370,29 @@ def test_a_second_writer_is_refused_while_a_run_holds_the_store(tmp_path: Path) 
         assert done.returncode == 3 and "another underact run" in done.stdout, done
     with _open(path, resume=True):  # released with the store
         pass
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="forked workers only")
+def test_a_forked_worker_does_not_keep_the_writers_lock(tmp_path: Path) -> None:
+    """A local worker forked while the driver writes: when the driver dies first, the lock
+    must go with it, or the worker's copy keeps a --resume locked out."""
+    path = tmp_path / "sweep.sqlite"
+    store = _open(path)
+    child = os.fork()
+    if child == 0:  # the worker: its copy of the lock descriptor is closed
+        try:
+            os.fstat(store._lock)  # type: ignore[arg-type]
+        except OSError:
+            os._exit(0)
+        os._exit(1)
+    _, status = os.waitpid(child, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    lock, store._lock = store._lock, None  # the driver dies: its descriptor closes, no cleanup
+    store_module._HELD_LOCKS.discard(lock)  # type: ignore[arg-type]
+    os.close(lock)  # type: ignore[arg-type]
+    with _open(path, resume=True):  # a new run is not refused
+        pass
+    store.close()
 
 
 def test_the_stub_of_a_run_killed_before_its_first_row_is_replaced(tmp_path: Path) -> None:

@@ -8,7 +8,6 @@ import io
 import json
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.checks import check_grasps_fit, make_run_folder, warn_if_other_hand
 from underact.cli.common import console
 from underact.design.design_file import DesignSpace
+from underact.design.executors import process_pool
 from underact.design.global_qp import DesignBounds, GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow
 from underact.exceptions import InputError
@@ -124,7 +124,7 @@ def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
     objects = [builtin_object(name) for name in POOL_OBJECTS]
     with err.status(f"generating the default pool ({len(objects)} objects)"):
         if workers > 1:
-            with ProcessPoolExecutor(max_workers=workers) as executor:
+            with process_pool(workers) as executor:
                 result = generate_pool(hand, objects, settings=settings, executor=executor)
         else:
             result = generate_pool(hand, objects, settings=settings)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -205,4 +205,6 @@ def _read_symmetry(path: Path, hand: Hand) -> Symmetry:
 
 
 def _executor(workers: int) -> Executor | None:
-    return ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
+    from underact.design.executors import process_pool
+
+    return process_pool(workers) if workers > 1 else None

@@ -24,8 +24,10 @@ Failed"). Workers of a scheduler you started log as you configured them.
 
 from __future__ import annotations
 
+import os
 import queue
 import signal
+import threading
 import time
 from collections.abc import Callable, Generator, Iterable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
@@ -35,13 +37,14 @@ from typing import Any, ParamSpec, TypeVar
 from underact.exceptions import InputError, MissingDependency
 
 __all__ = ["SerialExecutor", "describe_executor", "executor_slots", "open_executor",
-           "stream_results"]
+           "process_pool", "stream_results"]
 
 P = ParamSpec("P")
 R = TypeVar("R")
 T = TypeVar("T")
 
 _CLOSE_TIMEOUT = 10.0  # [s] for closing a Dask client or local cluster
+_ORPHAN_POLL = 1.0  # [s] how often a local worker checks that its driver is still alive
 _TASK_REPR = 200  # characters of a task's repr in an error note
 
 
@@ -126,18 +129,38 @@ def open_executor(*, workers: int = 1, scheduler: str | None = None,
             yield pool
 
 
-def _ignore_interrupts() -> None:
-    """Worker initializer: leave Ctrl-C to the driver, which stops the workers.
+def process_pool(workers: int) -> ProcessPoolExecutor:
+    """``workers`` local worker processes that leave Ctrl-C to the driver and end with it.
 
-    A terminal's Ctrl-C reaches the whole process group; a worker hit while idle would die and
-    print a traceback, and one hit in a task would send a KeyboardInterrupt back as its result.
+    * A terminal's Ctrl-C reaches the whole process group; a worker hit while idle would die and
+      print a traceback, and one hit in a task would send a KeyboardInterrupt back as its
+      result. The workers ignore it; the driver stops them.
+    * A driver killed on its own (``kill PID``, SIGKILL, the out-of-memory killer) cannot stop
+      them: each worker checks every second that its parent is still the process that started
+      it, and exits when it is not, so no orphan keeps computing (or holding files open).
     """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"workers must be an integer ≥ 1, got {workers!r}")
+    return ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
+                               initargs=(os.getpid(),))
+
+
+def _start_worker(driver: int) -> None:
+    """Worker initializer (:func:`process_pool`): ignore Ctrl-C, exit when ``driver`` dies."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_when_orphaned, args=(driver,), name="underact-orphan-check",
+                     daemon=True).start()
+
+
+def _exit_when_orphaned(driver: int) -> None:
+    while os.getppid() == driver:
+        time.sleep(_ORPHAN_POLL)
+    os._exit(70)  # EX_SOFTWARE: the driver is gone, nobody will read this worker's results
 
 
 @contextmanager
 def _process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_interrupts)
+    pool = process_pool(workers)
     clean = False
     try:
         yield pool

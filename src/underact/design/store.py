@@ -479,6 +479,27 @@ def lock_file(path: Path) -> Path:
     return path.with_name(f".{path.name}.lock")
 
 
+_HELD_LOCKS: set[int] = set()  # this process's writer-lock descriptors
+
+
+def _close_inherited_locks() -> None:
+    """In a forked child (a local worker): drop the driver's lock descriptors.
+
+    A flock lasts while any descriptor of it is open, so a worker that kept its copy would keep
+    the store locked after the driver died, and ``--resume`` would be refused.
+    """
+    for fd in _HELD_LOCKS:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD_LOCKS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_close_inherited_locks)
+
+
 def _writer_lock(path: Path) -> int | None:
     """Hold an exclusive lock on :func:`lock_file` for as long as a run writes the store.
 
@@ -511,6 +532,7 @@ def _writer_lock(path: Path) -> int | None:
         os.close(fd)
         lock_file(path).unlink(missing_ok=True)
         return None
+    _HELD_LOCKS.add(fd)
     return fd
 
 
@@ -518,6 +540,7 @@ def _unlock(path: Path, lock: int | None) -> None:
     """Release the writer's lock; its file goes with it, so a run leaves none behind."""
     if lock is not None:
         lock_file(path).unlink(missing_ok=True)
+        _HELD_LOCKS.discard(lock)
         os.close(lock)  # closing the descriptor releases its flock
 
 
