@@ -357,6 +357,37 @@ def test_bad_rho(rho: float) -> None:
         underact.GraspObject(name="o", center_of_mass=[0.0, 0.0, 0.0], rho=rho)
 
 
+# ----------------------------------------------------------------------------- overflow
+
+
+def test_forces_that_overflow_in_newtons_are_no_verdict(hand: underact.Hand,
+                                                        pinch: underact.Grasp) -> None:
+    """The QP is solved relative to F; near the float range x·F overflows, and an inf
+    residual used to be reported as ``unbalanced``."""
+    def at(force: float, **kwargs: object) -> underact.EquilibriumResult:
+        return underact.analyze_grasp(hand, pinch, actuation=underact.GivenTension(
+            {"hand": force}), **kwargs)  # type: ignore[arg-type]
+
+    # far above the springs the problem is homogeneous in F: the same verdict, |w|/F alike
+    low, high = at(1e100), at(1e120)
+    assert low.verdict is high.verdict
+    assert high.residual_norm / 1e120 == pytest.approx(low.residual_norm / 1e100, rel=1e-6)
+    with pytest.raises(underact.SolverError, match="overflow"):
+        at(1e200)
+    recorded = at(1e200, on_failure="record")
+    assert recorded.verdict is Verdict.INDETERMINATE
+    assert "overflow" in recorded.solver.message
+
+
+def test_a_grasp_whose_loads_overflow_is_named(hand: underact.Hand,
+                                               pinch: underact.Grasp) -> None:
+    far = dataclasses.replace(pinch, id="far", contacts=tuple(
+        dataclasses.replace(c, point=np.array([1e308, 1e308, 0.0])) if i == 0 else c
+        for i, c in enumerate(pinch.contacts)))
+    with pytest.raises(underact.ProblemDefinitionError, match=r"\['far'\].*NaN or inf"):
+        underact.analyze_grasps(hand, [pinch, far], actuation=GIVEN, check_fit=False)
+
+
 # ----------------------------------------------------------------------------- backends
 
 

@@ -395,6 +395,18 @@ class _GraspPart(NamedTuple):
                    obj.center_of_mass, obj.rho, grasp.base_pose.quaternion)
 
 
+def _refuse_non_finite(parts: Sequence[_GraspPart], what: str, values: FloatArray) -> None:
+    """ProblemDefinitionError naming the grasps whose (B,) ``values`` are NaN or inf."""
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        names = [parts[b].id for b in bad[:5].tolist()]
+        raise ProblemDefinitionError(
+            f"grasp(s) {names}{' …' if bad.size > 5 else ''}: the {what} is NaN or inf — joint "
+            "values, contact points or tensions far outside any physical range (a unit "
+            "mistake?)")
+
+
+@np.errstate(over="ignore", invalid="ignore")  # overflows are found below and named
 def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
               blocks: ActuationBlocks, context: _HandContext,
               friction_edges: int) -> EquilibriumBatch:
@@ -418,6 +430,7 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
     row_length = np.where(context.is_slide[None, :], 1.0, rhos[:, None])  # (B, nv)
     _reject_trivial(parts, blocks, spring)
     scale = blocks.tension_scale + np.sum(np.abs(spring) / row_length, axis=1)  # (B,)
+    _refuse_non_finite(parts, "load scale F (tensions plus spring torques)", scale)
     contact_start = np.concatenate(([0], np.cumsum(counts)))
     generator_start = np.searchsorted(maps.contact_index, contact_start)
     owner = np.repeat(np.arange(len(parts)), np.diff(generator_start))  # grasp of generator
@@ -436,8 +449,7 @@ def _assemble(parts: Sequence[_GraspPart], kinematics: KinematicsBatch,
     objective[owner, :, layout.prefix + local] = objective_rows
     for name, tensor in (("objective", objective), ("equality", equality), ("rhs", rhs)):
         if not np.isfinite(tensor.sum()):  # one scan per chunk; the QPs then skip theirs
-            raise ProblemDefinitionError(f"the {name} of this batch contains NaN or inf "
-                                         "(a non-finite joint value, point or tension?)")
+            _refuse_non_finite(parts, f"QP {name}", tensor.reshape(len(parts), -1).sum(axis=1))
     tolerances = context.tolerances
     qp = QPBatch.of(objective=objective, equality=equality, rhs=rhs,
                     widths=layout.prefix + layout.betas + layout.limits,

@@ -256,10 +256,17 @@ def build_batch_results(batch: EquilibriumBatch,
                         solution: QPBatchSolution) -> list[EquilibriumResult]:
     """:func:`build_result` for a batch, the checks and the per-contact algebra vectorised."""
     solution, margins, bounds = _verified(batch.qp, solution)
-    statuses = [report.status for report in solution.reports]
     contacts = _ContactOutcome.of(batch, solution.x)
-    tolerances = batch.problems[0].tolerances
     actuators, tendons, limits = _actuation_outcome(batch, solution.x)
+    reasons = _overflows(solution, contacts, (actuators, tendons, limits), bounds)
+    if any(reasons):  # rare: recompute the physical quantities from the downgraded solution
+        solution = _downgraded(batch.qp, solution, reasons)
+        margins = [0.0 if r else m for r, m in zip(reasons, margins, strict=True)]
+        bounds = [0.0 if r else b for r, b in zip(reasons, bounds, strict=True)]
+        contacts = _ContactOutcome.of(batch, solution.x)
+        actuators, tendons, limits = _actuation_outcome(batch, solution.x)
+    statuses = [report.status for report in solution.reports]
+    tolerances = batch.problems[0].tolerances
     stable = (contacts.wrench_norm
               <= tolerances.stable_wrench_rel * _verdict_scale(batch, tendons))
     verdicts = [(Verdict.STABLE if calm else Verdict.UNBALANCED) if status is _OPTIMAL
@@ -292,6 +299,24 @@ def build_batch_results(batch: EquilibriumBatch,
             infeasibility_margin=margins[b], certified_force_bound=bounds[b], x=x[:n],
             multipliers=nu, certificate=y, problem=problem))
     return results
+
+
+def _overflows(solution: QPBatchSolution, contacts: _ContactOutcome,
+               forces: tuple[FloatArray, ...], bounds: list[float]) -> list[str]:
+    """Per grasp, why its verified claim cannot be reported in newtons ("" if it can).
+
+    The QP is solved relative to F; an F near the float range (a unit mistake, e.g. 1e200 N)
+    overflows when x is scaled back, and an inf residual would read as ``unbalanced``. A slip's
+    certified bound may be inf (no force at all reaches a joint), never NaN.
+    """
+    statuses = [report.status for report in solution.reports]
+    finite = np.isfinite(contacts.wrench_norm)
+    for array in forces:  # (B, n): actuator forces, tendon tensions, limit torques
+        finite &= np.isfinite(array).all(axis=1)
+    return ["the forces overflow when scaled by F (is the actuation in newtons?)"
+            if (status is _OPTIMAL and not ok)
+            or (status is _INFEASIBLE and math.isnan(bound)) else ""
+            for status, ok, bound in zip(statuses, finite.tolist(), bounds, strict=True)]
 
 
 def _read_only(array: FloatArray) -> FloatArray:

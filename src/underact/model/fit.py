@@ -42,9 +42,10 @@ def grasp_fit_problems(hand: Hand, grasps: Sequence[Grasp], *,
             found.append((index, f"{hand.joint_names[j]} = {q[j]:.4g} outside "
                                  f"[{low[j]:.4g}, {high[j]:.4g}]"))
         if contacts and grasp.contacts:
-            clearance = hand.contact_clearances(q, base_pose=grasp.base_pose,
-                                                contact_bodies=grasp.contact_bodies,
-                                                contact_points=grasp.contact_points)
+            with np.errstate(over="ignore", invalid="ignore"):  # far-off points: inf mm off
+                clearance = hand.contact_clearances(q, base_pose=grasp.base_pose,
+                                                    contact_bodies=grasp.contact_bodies,
+                                                    contact_points=grasp.contact_points)
             for number in np.flatnonzero(clearance > OFF_LINK_DISTANCE):
                 found.append((index, f"contacts[{number}] {1e3 * clearance[number]:.0f} mm off "
                                      f"{grasp.contacts[number].body!r}"))
