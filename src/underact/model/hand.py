@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 
 from underact.exceptions import ModelError, format_choices
+from underact.model.hand_values import check_values
 from underact.model.pose import Pose
 from underact.model.urdf import is_urdf, urdf_spec
 from underact.typed import BoolArray, FloatArray
@@ -172,6 +173,7 @@ class Hand:
                                 for b in range(1, model.nbody))
         self.tendon_names = tuple(_name(model, mujoco.mjtObj.mjOBJ_TENDON, t, "tendon")
                                   for t in range(model.ntendon))
+        check_values(model, self.source, self.joint_names, self.tendon_names)
         self.actuation = self._build_actuation()
         self._warn_ignored_tendon_physics()
         self._body_ids = {name: index + 1 for index, name in enumerate(self.body_names)}
@@ -213,7 +215,8 @@ class Hand:
         ------
         ModelError
             The file is missing, does not compile, or uses unsupported joints; a URDF's mesh is
-            not found.
+            not found; a value the analysis reads is not finite (stiffness, springref, a
+            tendon coefficient, a gear, a placement) or a joint range is inverted or empty.
         """
         path = Path(path)
         if not path.is_file():
@@ -234,7 +237,8 @@ class Hand:
         Raises
         ------
         ModelError
-            The XML does not compile or uses unsupported joints.
+            The XML does not compile or uses unsupported joints; a bad value, as for
+            :meth:`from_file`.
         """
         try:
             model = mujoco.MjModel.from_xml_string(xml)
