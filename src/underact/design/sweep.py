@@ -51,7 +51,7 @@ from underact.analysis.closing import (
     trace_closing,
 )
 from underact.analysis.result import Verdict
-from underact.design.design_file import DesignSpace
+from underact.design.design_file import DesignParameter, DesignSpace
 from underact.design.linear_design import design_variant
 from underact.exceptions import InputError, UnderactError
 from underact.model.annotations import HandAnnotations
@@ -659,26 +659,43 @@ def _mechanism(cache: _WorkerCache, spec: SweepSpec,
 
 
 def check_designs(spec: SweepSpec) -> None:
-    """Build the hand of every value of every grid axis (the other axes at their first value).
+    """Try every parameter of the design file on the hand, each on its own.
 
     Run before a sweep or search stores anything, so that a design the hand cannot take (a
     tendon or joint the design file names but the MJCF lacks, a zero stiffness) is refused
-    up front rather than by the first worker.
+    up front rather than by the first worker. Every parameter's names are checked, on the grid
+    or not (off the grid it keeps its MJCF value); then each grid value, with every other
+    parameter at its MJCF value, so that an error is that parameter's own. (A search's grid
+    holds the bounds it searches between.)
 
     Raises
     ------
     InputError
-        Naming the design file, the parameter and the value.
+        Naming the design file, the parameter and its field (``entries``/``joints``) or grid
+        value.
+    ModelError
+        The base hand itself cannot close (a joint without a spring in its MJCF).
     """
-    first = {a.name: a.values[0] for a in spec.grid}
-    for axis in spec.grid:
-        for value in axis.values:
-            try:
-                TendonMechanism(_grid_variant(spec.hand, spec.space,
-                                              {**first, axis.name: value}))
-            except UnderactError as err:
-                raise InputError(f"{spec.space.source}: parameter {axis.name!r} = {value:g}: "
-                                 f"{err}") from err
+    TendonMechanism(spec.hand)  # the base: what every parameter's check starts from
+    grid = {a.name: a.values for a in spec.grid}
+    for parameter in spec.space.parameters:
+        _check_parameter(spec, parameter, grid.get(parameter.name, ()))
+
+
+def _check_parameter(spec: SweepSpec, parameter: DesignParameter,
+                     values: Sequence[float]) -> None:
+    """One parameter on the base hand: its names, then each of its grid ``values``."""
+    where = f"{spec.space.source}: parameter {parameter.name!r}"
+    field = "joints" if parameter.kind == "stiffness" else "entries"
+    try:
+        _grid_variant(spec.hand, spec.space, {parameter.name: parameter.low})
+    except UnderactError as err:
+        raise InputError(f"{where} ({field}): {err}") from err
+    for value in values:
+        try:
+            TendonMechanism(_grid_variant(spec.hand, spec.space, {parameter.name: value}))
+        except UnderactError as err:
+            raise InputError(f"{where} = {value:g}: {err}") from err
 
 
 def grid_space(spec: SweepSpec) -> DesignSpace:
