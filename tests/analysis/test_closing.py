@@ -99,6 +99,19 @@ def test_closing_force_closes_the_free_hand_exactly() -> None:
     np.testing.assert_allclose(below, [0.01 * 7.5 / 0.05, 1.6], atol=1e-3)
 
 
+def test_a_closing_joint_without_a_limit_has_no_closing_force() -> None:
+    """No finite force takes an unlimited joint to its limit: refused, naming the joint (it
+    used to come back as inf N and fail later as non-JSON sweep inputs)."""
+    text = planar_hand_xml([_finger("f", 1.0, arms=(0.01, 0.006), stiffness=(0.05, 0.02))],
+                           tendon="fixed", coactuation=(1.0,))
+    assert text.count('range="-0.2 1.6"') == 2
+    hand = Hand.from_xml_string(text.replace('range="-0.2 1.6"', "", 1))  # f_j1 loses its range
+    with pytest.raises(ModelError, match=r"\['f_j1'\] close without a limit.*--force"):
+        closing_force(TendonMechanism(hand))
+    np.testing.assert_allclose(_close(hand, [FAR], force=3.0).joint_values, [0.6, 0.9],
+                               atol=1e-3)  # a given force still closes it: θ = K⁻¹ Rᵀ δ
+
+
 def test_spatial_tendon_finger_settles_where_its_moment_arms_balance() -> None:
     spacing, offsets, stiffness, force = 0.015, (0.008, 0.006), (0.05, 0.05), 4.0
     finger = FingerSpec(name="f", link_lengths=(L1, L2), moment_arms=offsets,

@@ -207,16 +207,25 @@ def closing_force(mechanism: TendonMechanism) -> float:
     Raises
     ------
     ModelError
-        No tendon closes any joint.
+        No tendon closes any joint, or a joint it closes has no limit in its closing direction
+        (no finite force closes it: give the force explicitly).
     """
     sign = mechanism.annotations.closing_sign
     limit = np.where(sign > 0, mechanism.ranges[:, 1], mechanism.ranges[:, 0])
     ones = np.ones(len(mechanism.hand.actuator_names))
-    torque = mechanism.torques(limit, ones) * sign
-    needed = sign * (limit - mechanism.rest) * mechanism.stiffness
-    closing = torque > 1e-12
+    bounded = np.isfinite(limit)
+    pulled = mechanism.torques(mechanism.rest, ones) * sign > 1e-12  # at rest, per N
+    unlimited = [n for n, b, p in zip(mechanism.hand.joint_names, bounded, pulled, strict=True)
+                 if p and not b]
+    if unlimited:
+        raise ModelError(f"{mechanism.hand.source}: joint(s) {unlimited} close without a limit "
+                         "(no range), so no force closes the hand fully; give the closing "
+                         "force (force=, --force N) or a range")
+    torque = mechanism.torques(np.where(bounded, limit, mechanism.rest), ones) * sign
+    closing = bounded & (torque > 1e-12)
     if not closing.any():
         raise ModelError(f"{mechanism.hand.source}: no tendon closes any joint")
+    needed = sign * (limit - mechanism.rest) * mechanism.stiffness
     return float(np.max(needed[closing] / torque[closing]))
 
 
