@@ -10,7 +10,7 @@ from typing import Any
 
 from underact.exceptions import InputError
 
-__all__ = ["sibling_temp_file", "write_json_atomic", "write_text_atomic"]
+__all__ = ["discard_temporary", "sibling_temp_file", "write_json_atomic", "write_text_atomic"]
 
 
 def _file_mode() -> int:
@@ -29,6 +29,19 @@ def _umask() -> int:
     umask = os.umask(0o022)
     os.umask(umask)
     return umask
+
+
+def discard_temporary(path: Path) -> None:
+    """Remove a temporary file if it is there; never raise.
+
+    Called on the way out of a failed write, where the write's own error is the one to report:
+    on a read-only or full file system even removing a file that was never made fails
+    (``EROFS``), and would replace that error with a second, confusing one.
+    """
+    try:
+        path.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 def sibling_temp_file(path: Path, suffix: str) -> tuple[int, Path]:
@@ -75,7 +88,7 @@ def write_text_atomic(path: str | Path, text: str) -> None:
         raise InputError(f"{path}: cannot write: {err.strerror or err}") from err
     finally:
         if not replaced:
-            tmp.unlink(missing_ok=True)
+            discard_temporary(tmp)
 
 
 def write_json_atomic(path: str | Path, document: Any) -> None:

@@ -348,6 +348,24 @@ def test_sigkill_between_writes_keeps_every_committed_chunk(tmp_path: Path) -> N
         committed = n_chunks - 1
 
 
+def test_a_full_disk_is_one_error_and_keeps_what_was_stored(tmp_path: Path) -> None:
+    """SQLite's own SQLITE_FULL (the file may not grow): no traceback, no row lost, resumable."""
+    path = tmp_path / "sweep.sqlite"
+    first, rest = _rows(2, 4), [(k, g, 0.5, 1, "x" * 4000) for k in range(2, 40) for g in range(4)]
+    with _open(path) as store:
+        store.write(first)
+        pages = store._conn.execute("PRAGMA page_count").fetchone()[0]
+        store._conn.execute(f"PRAGMA max_page_count = {pages}")  # the disk is full now
+        with pytest.raises(InputError, match=r"cannot store results: database or disk is full.*"
+                                             r"--resume"):
+            store.write(rest)
+        assert sorted(store.iter_rows()) == sorted(first)  # the failed batch left nothing
+        store._conn.execute("PRAGMA max_page_count = 1073741823")  # space freed
+        assert store.write(rest) == len(rest)
+    with _open(path, resume=True) as store:
+        assert store.count() == len(first) + len(rest)
+
+
 def test_a_second_writer_is_refused_while_a_run_holds_the_store(tmp_path: Path) -> None:
     import subprocess
     import sys

@@ -105,3 +105,29 @@ def test_figures_are_written_as_png_only(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="ending in .png"):
         plot_search_history([0.1, 0.2], tmp_path / "history.jpg")
     assert list(tmp_path.iterdir()) == []
+
+
+def _read_only_file_system(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every write and every removal fails as on a read-only mount (EROFS)."""
+    import errno
+    import os
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(Path, "unlink", refuse)
+    monkeypatch.setattr("matplotlib.figure.Figure.savefig", refuse)
+    monkeypatch.setattr(os, "replace", refuse)
+
+
+def test_a_read_only_folder_is_one_error_naming_the_file(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """The temporary file's clean-up used to fail too, and replace the error with a traceback."""
+    from underact.atomic import write_text_atomic
+
+    _read_only_file_system(monkeypatch)
+    target = tmp_path / "history.png"
+    with pytest.raises(InputError, match="history.png: cannot write the figure: Read-only"):
+        plot_search_history([1.0, 2.0], target)
+    with pytest.raises(InputError, match="notes.txt: cannot write: Read-only"):
+        write_text_atomic(tmp_path / "notes.txt", "text")

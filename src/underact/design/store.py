@@ -38,7 +38,7 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
-from underact.atomic import sibling_temp_file
+from underact.atomic import discard_temporary, sibling_temp_file
 from underact.exceptions import InputError, MissingDependency
 from underact.typed import BoolArray
 
@@ -360,7 +360,8 @@ class SweepStore:
         ------
         InputError
             The store is read-only, a row has the wrong length, a key is not an integer ≥ 0 or
-            a value has the wrong type (the message names the row and the column).
+            a value has the wrong type (the message names the row and the column); SQLite
+            cannot write (a full disk): the transaction is rolled back, earlier rows stay.
         """
         if self._read_only:
             raise InputError(f"{self.path}: opened read-only")
@@ -375,6 +376,10 @@ class SweepStore:
         except (sqlite3.IntegrityError, sqlite3.ProgrammingError) as err:
             raise InputError(f"{self.path}: {_bad_value(rows, self.column_names, self.columns)}"
                              f" ({err})") from err
+        except sqlite3.Error as err:  # the disk is full, the file system went read-only, …
+            raise InputError(f"{self.path}: cannot store results: {err}. The rows stored so "
+                             "far are kept; fix that, then run the same command again with "
+                             "--resume (resume=True)") from err
         return max(cursor.rowcount, 0)
 
     # ---- export --------------------------------------------------------------------------
@@ -584,7 +589,7 @@ def _create(path: Path, *, run_hash: str, inputs_text: str, columns: tuple[Colum
             conn.close()  # the last connection checkpoints and removes the -wal file
         _link_into_place(tmp, path)
     finally:
-        tmp.unlink(missing_ok=True)
+        discard_temporary(tmp)
 
 
 def _link_into_place(tmp: Path, path: Path) -> None:
@@ -726,7 +731,7 @@ def _atomic_output(path: Path) -> Iterator[Path]:
     except OSError as err:
         raise InputError(f"{path}: cannot write: {err.strerror or err}") from err
     finally:
-        tmp.unlink(missing_ok=True)
+        discard_temporary(tmp)
 
 
 def _import_pyarrow() -> tuple[Any, Any]:

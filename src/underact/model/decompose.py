@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from underact.atomic import sibling_temp_file
+from underact.atomic import discard_temporary, sibling_temp_file
 from underact.exceptions import GeometryError, InputError, MissingDependency
 from underact.model.collision import CollisionPart, mesh_sha256
 from underact.warnings import CacheWarning
@@ -200,4 +200,4 @@ def _write_cache(path: Path, parts: tuple[CollisionPart, ...]) -> None:
                       f"{err.strerror or err}", CacheWarning, stacklevel=3)
     finally:
         if tmp is not None:
-            tmp.unlink(missing_ok=True)
+            discard_temporary(tmp)

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from underact.atomic import discard_temporary
 from underact.exceptions import InputError
 
 if TYPE_CHECKING:
@@ -93,7 +94,7 @@ def _save(figure: Figure, path: Path | None, dpi: int) -> None:
     except OSError as err:
         raise InputError(f"{path}: cannot write the figure: {err.strerror or err}") from err
     finally:
-        temporary.unlink(missing_ok=True)
+        discard_temporary(temporary)
 
 
 def plot_search_history(values: Sequence[float] | np.ndarray, path: Path | str | None = None,

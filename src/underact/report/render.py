@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from underact.analysis.result import EquilibriumResult, Verdict
+from underact.atomic import discard_temporary
 from underact.exceptions import InputError, ModelError, ProblemDefinitionError
 from underact.mechanics.frames import compute_contact_frames
 from underact.model.collision import CollisionPart
@@ -444,7 +445,7 @@ def _save(figure: Figure, path: str | Path) -> None:
     except OSError as err:
         raise InputError(f"{path}: cannot write the picture: {err.strerror or err}") from err
     finally:
-        temporary.unlink(missing_ok=True)
+        discard_temporary(temporary)
 
 
 # ---------------------------------------------------------------------- figures
