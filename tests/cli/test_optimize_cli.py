@@ -80,6 +80,60 @@ def test_optimize_on_a_given_pool(small_pool: Path, tmp_path: Path) -> None:
     _check_run(out, len(load_grasps(small_pool)))
 
 
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_a_rerun_replaces_the_earlier_run_whole_or_not_at_all(
+        small_pool: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A rerun into a run folder: a failure part-way leaves the earlier run as it was (a full
+    disk used to leave half of each); a success leaves none of the earlier run's files that it
+    did not write (a default run's pool.json beside a --pool run's table), and no user file is
+    touched."""
+    from underact.cli import optimize_run
+    from underact.exceptions import InputError
+
+    out = tmp_path / "run"
+    runner = CliRunner()
+    args = ["optimize", "gripper", "--pool", str(small_pool), "--out", str(out)]
+    assert runner.invoke(app, args).exit_code == 0
+    (out / "pool.json").write_bytes(small_pool.read_bytes())  # as a default-pool run left them
+    (out / "paper-gripper.xml").write_text("<mujoco/>")
+    (out / "notes.txt").write_text("mine")
+    before = _snapshot(out)
+    real = optimize_run._write_outputs
+
+    def full_disk(folder: Path, study: object) -> None:
+        real(folder, study)  # type: ignore[arg-type]
+        raise InputError(f"{folder / 'fig6.png'}: cannot write the figure: No space left")
+
+    monkeypatch.setattr(optimize_run, "_write_outputs", full_disk)
+    failed = runner.invoke(app, args)
+    assert failed.exit_code == 1 and "No space left" in failed.stderr
+    assert _snapshot(out) == before  # nothing of the failed run, no staging folder
+    monkeypatch.undo()
+    assert runner.invoke(app, args).exit_code == 0
+    names = {p.name for p in out.iterdir()}
+    assert set(FILES) | {"notes.txt"} == names  # the stale pool and hand are gone
+    inside = [*args[:3], str(out / "pool.json"), *args[4:]]  # a pool read from OUT is kept
+    (out / "pool.json").write_bytes(small_pool.read_bytes())
+    assert runner.invoke(app, inside).exit_code == 0
+    assert (out / "pool.json").read_bytes() == small_pool.read_bytes()
+
+
+def test_two_runs_into_one_folder_at_once_are_refused(small_pool: Path, tmp_path: Path) -> None:
+    from underact.design.store import writer_lock
+
+    out = tmp_path / "run"
+    out.mkdir()
+    with writer_lock(out / "table1.md", what="run folder"):  # another run holds it
+        result = CliRunner().invoke(app, ["optimize", "gripper", "--pool", str(small_pool),
+                                          "--out", str(out)])
+    assert result.exit_code == 1
+    assert "another underact run is writing this run folder now" in result.stderr
+    assert not any(out.iterdir())
+
+
 def test_optimize_with_an_empty_pool_is_a_clear_error(tmp_path: Path) -> None:
     pool = tmp_path / "empty.json"
     pool.write_text(json.dumps({"format": "underact.grasps", "version": 1, "grasps": []}))

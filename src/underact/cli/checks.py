@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from underact.cli.common import make_folder
+from underact.cli.staging import STAGING_PREFIX
 from underact.exceptions import InputError
 
 __all__ = ["check_grasps_fit", "check_output_file", "make_run_folder", "warn_if_other_hand"]
@@ -44,12 +45,14 @@ def make_run_folder(out: Path, *, marker: str, what: str,
     """Create a run folder OUT; refuse a file, or a folder of other files than an earlier run.
 
     An earlier run of ``what`` is recognised by ``is_run(OUT / marker)``; the names in
-    ``ignored`` (e.g. a lock file) do not count as other files.
+    ``ignored`` (e.g. a lock file) and a killed run's staging folders
+    (:mod:`underact.cli.staging`) do not count as other files.
     """
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: --out must be a folder; this is a file")
     if (out.is_dir() and not is_run(out / marker)
-            and any(p.name not in ignored for p in out.iterdir())):
+            and any(p.name not in ignored and not p.name.startswith(STAGING_PREFIX)
+                    for p in out.iterdir())):
         raise InputError(f"{out}: this folder holds other files than an earlier {what} (no "
                          f"{marker} of one), which the run's outputs would overwrite; choose "
                          "a new or empty --out")

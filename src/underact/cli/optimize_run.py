@@ -17,10 +17,12 @@ from rich.table import Table
 from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.checks import check_grasps_fit, make_run_folder, warn_if_other_hand
 from underact.cli.common import console
+from underact.cli.staging import staged_outputs
 from underact.design.design_file import DesignSpace
 from underact.design.executors import process_pool
 from underact.design.global_qp import DesignBounds, GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow
+from underact.design.store import lock_file
 from underact.exceptions import InputError
 from underact.model.grasp import Grasp
 from underact.model.hand import Hand
@@ -29,16 +31,33 @@ _COLUMNS = ("l0", "l1", "l2", "k0", "k1", "k2", "r", "d")
 
 
 def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -> int:
-    """Pool → study → files in OUT (module docstring of the command)."""
+    """Pool → study → files in OUT (module docstring of the command), all or none of them."""
+    make_run_folder(out, marker="table1.md", what="run of the paper's gripper study",
+                    ignored={lock_file(out / "table1.md").name})
+    since = time.time()
+    with staged_outputs(out, marker="table1.md", outputs=GRIPPER_OUTPUTS,
+                        inputs=(pool,)) as stage:
+        study = _gripper_study(pool, stage, spacing, workers)
+    _print_table(study)
+    _wrote(out, since)
+    return 0
+
+
+GRIPPER_OUTPUTS = ("table1.md", "table1.csv", "summary.json", "unbalanced.csv", "fig6.png",
+                   "gripper_*.xml", "solver.log", "pool.json", "paper-gripper.xml")
+"""Every file a gripper-study run writes (an earlier run's that this one does not are removed)."""
+
+
+def _gripper_study(pool: Path | None, stage: Path, spacing: float,
+                   workers: int) -> GripperStudy:
+    """The study, its files written into ``stage`` (:func:`staged_outputs`)."""
     from underact.design.gripper_design import gripper_blocks
     from underact.design.gripper_study import run_gripper_study
     from underact.model.builtin_hands import load_hand
 
-    make_run_folder(out, marker="table1.md", what="run of the paper's gripper study")
-    since = time.time()
     err = Console(stderr=True)
     hand = load_hand("paper-gripper")
-    grasps, recorded = _pool_grasps(pool, out, spacing, workers, err)
+    grasps, recorded = _pool_grasps(pool, stage, spacing, workers, err)
     _check_pool_hand(pool, hand, grasps, recorded)
     log_lines: list[str] = []
 
@@ -52,11 +71,9 @@ def run_gripper(*, out: Path, pool: Path | None, spacing: float, workers: int) -
 
     postures = np.array([hand.joint_vector(g.joint_values) for g in grasps])
     study = run_gripper_study(gripper_blocks(hand, grasps), postures, log=log)
-    _write_outputs(out, study)
-    write_text_atomic(out / "solver.log", "\n".join(log_lines) + "\n")
-    _print_table(study)
-    _wrote(out, since)
-    return 0
+    _write_outputs(stage, study)
+    write_text_atomic(stage / "solver.log", "\n".join(log_lines) + "\n")
+    return study
 
 
 def _fixed_bounds(space: DesignSpace, values: Sequence[float]) -> DesignBounds:
@@ -207,16 +224,8 @@ def _print_table(study: GripperStudy) -> None:
 def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Path) -> int:
     """Global QP of any fixed-tendon hand over a pool, with a design file."""
     from underact.design.design_file import load_design
-    from underact.design.global_qp import solve_global_design
-    from underact.design.linear_design import (
-        design_blocks,
-        design_bounds,
-        design_values,
-        export_design,
-    )
     from underact.model.grasp_file import load_grasps
     from underact.model.hand import Hand
-    from underact.report.figures import plot_unbalanced_torques
 
     if pool is None or design is None:
         raise InputError(f"optimize {hand_file}: needs --pool POOL.json and --design "
@@ -230,8 +239,31 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     warn_if_other_hand(grasp_set.hand_sha256, hand_file, pool)
     _check_pool_hand(pool, hand, grasps, None)
     make_run_folder(out, marker="design.json", what=f"optimisation of {hand_file}",
-                    is_run=_holds_run)
+                    is_run=_holds_run, ignored={lock_file(out / "design.json").name})
     since = time.time()
+    with staged_outputs(out, marker="design.json", outputs=HAND_OUTPUTS,
+                        inputs=(pool, design, hand_file)) as stage:
+        _optimise_hand(hand_file, hand, grasps, space, stage)
+    _wrote(out, since)
+    return 0
+
+
+HAND_OUTPUTS = ("design.json", "unbalanced.csv", "fig6.png", "*_optimised.xml")
+"""Every file an ``optimize HAND.xml`` run writes."""
+
+
+def _optimise_hand(hand_file: Path, hand: Hand, grasps: Sequence[Grasp], space: DesignSpace,
+                   stage: Path) -> None:
+    """The global QP and its files, written into ``stage`` (:func:`staged_outputs`)."""
+    from underact.design.global_qp import solve_global_design
+    from underact.design.linear_design import (
+        design_blocks,
+        design_bounds,
+        design_values,
+        export_design,
+    )
+    from underact.report.figures import plot_unbalanced_torques
+
     blocks = design_blocks(hand, grasps, space)
     result = solve_global_design(blocks, design_bounds(space), tendon_force=space.tendon_force)
     given = design_values(hand, space)  # the MJCF's own design (clipped to the bounds)
@@ -240,7 +272,7 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
     values = {p.name: float(v) for p, v in zip(arms, result.p, strict=True)}
     values |= {p.name: float(v) for p, v in zip(springs, result.k, strict=True)}
-    write_json_atomic(out / "design.json", {
+    write_json_atomic(stage / "design.json", {
         "parameters_SI": values, "objective_N2m2": result.objective, "status": result.status,
         "solve_time_s": result.solve_time_s, "grasps": len(grasps),
         "median_unbalanced_N_mm": 1e3 * _median(result.unbalanced_torque),
@@ -254,10 +286,10 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     for grasp_id, before, after in zip(result.grasp_ids, baseline.unbalanced_torque,
                                        result.unbalanced_torque, strict=True):
         writer.writerow([grasp_id, f"{1e3 * before:.6g}", f"{1e3 * after:.6g}"])
-    write_text_atomic(out / "unbalanced.csv", buffer.getvalue())
+    write_text_atomic(stage / "unbalanced.csv", buffer.getvalue())
     plot_unbalanced_torques({"input design": 1e3 * baseline.unbalanced_torque,
-                             "optimised": 1e3 * result.unbalanced_torque}, out / "fig6.png")
-    write_text_atomic(out / f"{hand_file.stem}_optimised.xml",
+                             "optimised": 1e3 * result.unbalanced_torque}, stage / "fig6.png")
+    write_text_atomic(stage / f"{hand_file.stem}_optimised.xml",
                       export_design(hand_file, space, result.p, result.k))
     table = Table("parameter", "kind", "value (SI)", "bounds")
     for parameter in space.parameters:
@@ -266,5 +298,3 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     console().print(table)
     Console(stderr=True).print(f"{result.status} in {result.solve_time_s:.2f} s",
                                highlight=False, markup=False)
-    _wrote(out, since)
-    return 0

@@ -43,7 +43,7 @@ from underact.exceptions import InputError, MissingDependency
 from underact.typed import BoolArray
 
 __all__ = ["FORMAT_VERSION", "Column", "ColumnKind", "SweepStore", "canonical_json",
-           "inputs_hash", "lock_file"]
+           "inputs_hash", "lock_file", "writer_lock"]
 
 FORMAT_VERSION = 1
 """Version of the store layout written by this module; another version is refused."""
@@ -505,7 +505,26 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_close_inherited_locks)
 
 
-def _writer_lock(path: Path) -> int | None:
+@contextmanager
+def writer_lock(path: Path, *, what: str) -> Iterator[None]:
+    """Hold the writer's lock of ``path`` (:func:`lock_file`) for the block: one run at a time.
+
+    ``what`` names what is written in the refusal (``"run folder"``), as the store's lock names
+    the store.
+
+    Raises
+    ------
+    InputError
+        Another process holds it, or the folder is not writable.
+    """
+    lock = _writer_lock(path, what=what)
+    try:
+        yield
+    finally:
+        _unlock(path, lock)
+
+
+def _writer_lock(path: Path, *, what: str = "store") -> int | None:
     """Hold an exclusive lock on :func:`lock_file` for as long as a run writes the store.
 
     Returns the descriptor (None where nothing can be locked: no ``flock``, or a file system
@@ -525,13 +544,13 @@ def _writer_lock(path: Path) -> int | None:
     try:
         fd = os.open(lock_file(path), os.O_RDWR | os.O_CREAT, 0o666)
     except OSError as err:
-        raise InputError(f"{path}: cannot create a sweep store here: "
+        raise InputError(f"{path}: cannot write a {what} here: "
                          f"{err.strerror or err}") from err
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
-        raise InputError(f"{path}: another underact run is writing this store now; let it "
+        raise InputError(f"{path}: another underact run is writing this {what} now; let it "
                          "finish (or stop it), or choose another --out") from None
     except OSError:  # a file system without locks: run unguarded rather than not at all
         os.close(fd)
