@@ -422,6 +422,14 @@ BAD_INPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
         ("design-typo.toml", "'torque_ratio'", "f1_flexr")),
     "unit-with-an-approaches-file": (
         ("sdm", "--approaches", "APPROACHES", "--unit", "mm"), ("--unit", "approaches file")),
+    "empty-objects": (("sdm", "--approaches", "4", "--objects", "", "--grid", SMALL_GRID),
+                      ("--objects is empty",)),
+    "empty-object-name": (("sdm", "--approaches", "4", "--objects", "glass,,mug",
+                           "--grid", SMALL_GRID), ("empty name",)),
+    "empty-grid": (("sdm", "--approaches", "4", "--objects", "glass,mug", "--grid", ""),
+                   ("grid (--grid)",)),
+    "unit-on-built-ins": (("sdm", "--approaches", "4", "--objects", "glass,mug", "--unit", "mm",
+                           "--grid", SMALL_GRID), ("--unit mm applies to mesh files",)),
 }
 
 

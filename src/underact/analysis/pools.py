@@ -82,7 +82,8 @@ class PoolSettings:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.min_epsilon) and self.min_epsilon >= 0):
-            raise InputError(f"min_epsilon must be ≥ 0, got {self.min_epsilon!r}")
+            raise InputError(f"min_epsilon must be a finite number ≥ 0, got "
+                             f"{self.min_epsilon!r}")
         if self.chunk_size < 1:
             raise InputError(f"chunk_size must be ≥ 1, got {self.chunk_size!r}")
 

@@ -84,7 +84,7 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
     from underact.model.hand import Hand
     from underact.model.household import PAPER_OBJECTS
 
-    names = tuple(n.strip() for n in objects.split(",") if n.strip()) if objects else None
+    names = _object_names(objects)
     listed, per_object, rolls = _approaches(approaches, objects)
     if listed is not None and (unit != "m" or mu is not None):
         raise InputError("--unit and --mu apply to --objects; an --approaches file gives each "
@@ -93,7 +93,7 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
     if target == "sdm":
         if design is not None:
             raise InputError("--design is for HAND.xml targets; 'sdm' has its own design space")
-        text = grid or SDM_GRID
+        text = SDM_GRID if grid is None else grid  # an empty --grid is refused, not defaulted
         if whole_space:
             text = _whole_space_grid(sdm_design_space())
         spec = builtin_sweep("sdm", grid=text, approaches_per_object=per_object,
@@ -115,6 +115,20 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
                      approaches_per_object=per_object, rolls=rolls, force=force)
 
 
+def _object_names(objects: str | None) -> tuple[str, ...] | None:
+    """The names of ``--objects`` (None: not given); an empty list or name is refused."""
+    if objects is None:
+        return None
+    names = tuple(n.strip() for n in objects.split(","))
+    if not any(names):
+        raise InputError("--objects is empty; give built-in names or mesh files, "
+                         "comma-separated (or leave it out for the default objects)")
+    if not all(names):
+        raise InputError(f"--objects {objects!r} has an empty name (two commas, or one at an "
+                         "end)")
+    return names
+
+
 def _given_objects(names: tuple[str, ...], unit: str, mu: float | None,
                    ) -> tuple[ObjectSpec, ...]:
     """The objects of ``--objects`` (``--unit`` for its mesh files, ``--mu`` for all)."""
@@ -125,6 +139,9 @@ def _given_objects(names: tuple[str, ...], unit: str, mu: float | None,
     if mu is not None and not (np.isfinite(mu) and mu >= 0):
         raise InputError(f"--mu must be a finite number ≥ 0, got {mu!r}")
     mesh_unit: Unit = "mm" if unit == "mm" else "m"
+    if unit == "mm" and all(name in builtin_names() for name in names):
+        raise InputError("--unit mm applies to mesh files; the built-in objects "
+                         f"{list(names)} are defined in metres")
     return tuple(ObjectSpec.of(get_object(name, unit="m" if name in builtin_names() else mesh_unit,
                                           mu=mu), name) for name in names)
 

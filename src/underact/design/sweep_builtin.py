@@ -52,7 +52,7 @@ def builtin_sweep(name: str, *, grid: str | None = None, approaches_per_object: 
     if name not in BUILTIN_SWEEPS:
         raise InputError(f"unknown built-in sweep {name!r}; built-ins: {list(BUILTIN_SWEEPS)}")
     space = sdm_design_space()
-    axes: tuple[GridAxis, ...] = parse_grid(grid or SDM_GRID, space)
+    axes: tuple[GridAxis, ...] = parse_grid(SDM_GRID if grid is None else grid, space)
     return SweepSpec(hand=load_hand("sdm"), space=space, grid=axes,
                      objects=tuple(ObjectSpec.of(get_object(o), o) for o in objects),
                      approaches_per_object=approaches_per_object,
