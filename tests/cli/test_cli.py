@@ -348,9 +348,14 @@ def test_fail_on_unstable_exits_0_when_all_grasps_are_stable(runner: CliRunner,
 ], ids=["none", "force+total", "total+bounds", "force+bounds"])
 def test_exactly_one_actuation_mode(runner: CliRunner, files: tuple[Path, Path],
                                     modes: list[str]) -> None:
+    """A usage error, as the help's exit codes say: 2, with the usage line."""
     result = _run(runner, "analyze", *files, *modes)
-    _assert_clean_error(result, "--tendon-force", "--total-tension", "--tension-bounds")
-    assert result.stdout == ""
+    assert result.exit_code == 2, (result.stdout, result.stderr, result.exception)
+    assert "Traceback" not in result.output and result.stdout == ""
+    text = " ".join(result.stderr.replace("│", " ").split())
+    assert text.startswith("Usage: underact analyze")
+    for word in ("--tendon-force", "--total-tension", "--tension-bounds"):
+        assert word in text, text
 
 
 def test_unknown_actuator_lists_valid_actuators(runner: CliRunner,

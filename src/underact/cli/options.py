@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
+import typer
+
 from underact.analysis.actuation import ActuationMode, GivenTension, TensionBounds, TotalTension
 from underact.exceptions import ProblemDefinitionError
 
@@ -34,15 +36,17 @@ def parse_actuation(*, tendon_forces: Sequence[str], total_tension: float | None
 
     Raises
     ------
+    typer.BadParameter
+        No mode or several modes given: a usage error (exit code 2, with the usage line).
     ProblemDefinitionError
-        No mode or several modes given, or a malformed item.
+        A malformed item.
     """
     given = sum(bool(x) for x in (tendon_forces, total_tension is not None, tension_bounds))
     if given != 1:
-        raise ProblemDefinitionError(
-            "choose exactly one actuation: --tendon-force NAME=N (known forces), "
+        raise typer.BadParameter(
+            "choose exactly one: --tendon-force NAME=N (known forces), "
             "--total-tension N (free forces summing to N) or --tension-bounds NAME=LO:HI "
-            "(free forces within bounds)")
+            "(free forces within bounds)", param_hint="the actuation")
     if total_tension is not None:
         return TotalTension(total_tension)
     if tendon_forces:
