@@ -133,6 +133,22 @@ def test_the_mjcf_of_a_urdf_takes_the_documented_tendons(tmp_path: Path) -> None
                                          contact_bodies=[], contact_points=np.zeros((0, 3)),
                                          limit_tolerance=1e-9)
     np.testing.assert_allclose(kinematics.tendon_jacobian, [[-0.01, 0.01]])  # L = Σ c_j q_j
+    edited = out.read_bytes()  # writing the MJCF again would lose those additions: refused
+    again = CliRunner().invoke(app, ["hand", str(urdf), "--mjcf", str(out)])
+    assert again.exit_code == 1 and "--mjcf" in again.stderr and "exists" in again.stderr
+    assert out.read_bytes() == edited and again.stdout == ""
+
+
+def test_the_mjcf_of_a_urdf_is_rewritten_when_unchanged(tmp_path: Path) -> None:
+    urdf = tmp_path / "finger.urdf"
+    urdf.write_text(_finger_urdf(), encoding="utf-8")
+    out = tmp_path / "finger.xml"
+    for _ in range(2):  # the same file again: a rerun is fine
+        result = CliRunner().invoke(app, ["hand", str(urdf), "--mjcf", str(out)])
+        assert result.exit_code == 0, (result.stdout, result.stderr)
+    folder = CliRunner().invoke(app, ["hand", str(urdf), "--mjcf", str(tmp_path)])
+    assert folder.exit_code == 1
+    assert folder.stderr.startswith(f"error: InputError: --mjcf {tmp_path}")
 
 
 def test_a_negative_joint_stiffness_is_refused(tmp_path: Path) -> None:

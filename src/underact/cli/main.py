@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -26,6 +26,9 @@ from underact.cli.common import (
     guard,
     make_folder,
 )
+
+if TYPE_CHECKING:
+    from underact.model.hand import Hand
 
 app = typer.Typer(
     name="underact",
@@ -186,6 +189,20 @@ def _check_demo_files(hand_path: Path, grasps_path: Path, hand_xml: str) -> None
                              "to overwrite it: choose another --out")
 
 
+def _exported_mjcf(model: Hand, hand_file: Path, urdf: bool, mjcf: Path) -> str:
+    """What ``hand --mjcf`` writes; a file already there is only rewritten if it is the same."""
+    from underact.exceptions import InputError
+
+    named = str(hand_file).replace("--", "- -")  # '--' may not appear in a comment
+    text = (f"<!-- written by underact from the {'URDF' if urdf else 'MJCF'} {named}; add "
+            "<tendon>, <actuator> and joint stiffness/springref here -->\n"
+            + str(model.make_spec().to_xml()))
+    if mjcf.is_file() and mjcf.read_text(encoding="utf-8", errors="replace") != text:
+        raise InputError(f"--mjcf {mjcf}: the file exists (your edits, or another file) and "
+                         "writing would replace it; choose another name or remove it first")
+    return text
+
+
 @app.command()
 def hand(
     hand_file: HandArgument,
@@ -205,10 +222,11 @@ def hand(
         from underact.model.urdf import is_urdf
 
         if mjcf is not None:
-            check_output_file(mjcf, hand_file)
+            check_output_file(mjcf, hand_file, option="--mjcf")
         model = Hand.from_file(hand_file)
-        render_hand(model, console())
         urdf = is_urdf(hand_file)
+        text = _exported_mjcf(model, hand_file, urdf, mjcf) if mjcf is not None else ""
+        render_hand(model, console())
         if urdf and not model.actuator_names:
             Console(stderr=True).print(
                 f"note: {hand_file} has no tendons, actuators or joint springs (URDF cannot "
@@ -220,11 +238,7 @@ def hand(
                                        "joint springs can press on an object", highlight=False,
                                        markup=False, soft_wrap=True)
         if mjcf is not None:
-            named = str(hand_file).replace("--", "- -")  # '--' may not appear in a comment
-            kind = "URDF" if urdf else "MJCF"
-            write_text_atomic(mjcf, f"<!-- written by underact from the {kind} {named}; add "
-                              "<tendon>, <actuator> and joint stiffness/springref here -->\n"
-                              + model.make_spec().to_xml())
+            write_text_atomic(mjcf, text)
             Console(stderr=True).print(f"wrote {mjcf}", highlight=False, markup=False)
         return 0
 
