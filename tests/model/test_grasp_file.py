@@ -88,6 +88,9 @@ BAD_FILES: list[tuple[str, Callable[[dict[str, Any]], None], tuple[str, ...]]] =
     ("missing-body", _bad_grasp(lambda g: g["contacts"][1].pop("body")), (CONTACT, "'body'")),
     ("bad-contact-type", _bad_contact(type="sticky"), (f"{CONTACT}.type", "'sticky'")),
     ("torsional-mu-on-point", _bad_contact(torsional_mu=0.004), (CONTACT, "torsional_mu")),
+    ("soft-without-torsional-mu", _bad_contact(type="soft"), (f"{CONTACT}.torsional_mu",
+                                                              "soft")),
+    ("empty-id", _bad_grasp(lambda g: g.update(id=" ")), ("grasps[1].id", "empty")),
     ("rho-zero", _bad_grasp(lambda g: g["object"].update(rho=0.0)), (f"{GRASP}.object",
                                                                      "rho")),
     ("rho-negative", _bad_grasp(lambda g: g["object"].update(rho=-0.02)), (f"{GRASP}.object",
@@ -108,6 +111,15 @@ BAD_FILES: list[tuple[str, Callable[[dict[str, Any]], None], tuple[str, ...]]] =
 
 
 # ----------------------------------------------------------------------------- validation
+
+
+def test_a_key_given_twice_is_refused_not_silently_overridden(tmp_path: Path) -> None:
+    text = json.dumps(_document(), indent=1).replace('"mu": 0.5', '"mu": 0.5, "mu": 5.0', 1)
+    assert text.count('"mu": 5.0') == 1  # the mutation happened
+    path = tmp_path / "twice.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(underact.GraspFileError, match=r"twice.json: the key 'mu' appears twice"):
+        load_grasps(path)
 
 
 def test_the_valid_document_loads(tmp_path: Path) -> None:

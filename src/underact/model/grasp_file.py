@@ -101,6 +101,9 @@ def _parse_contact(raw: Any, where: Where, defaults: Mapping[str, Any]) -> Conta
     kind = get_field(merged, "type", where, str, "point")
     if kind not in {t.value for t in ContactType}:
         raise where.at("type").error(f"must be 'point' or 'soft', got {kind!r}")
+    if kind == ContactType.SOFT.value and "torsional_mu" not in merged:
+        raise where.at("torsional_mu").error("a soft contact needs it: [m] ≥ 0, its torsional "
+                                             "friction (docs/grasp-file.md)")
     torsional = float(get_field(merged, "torsional_mu", where, (int, float), 0.0))
     return guarded(where, lambda: Contact(body=body, point=np.array(point),
                                            normal=np.array(normal), mu=mu,
@@ -112,6 +115,8 @@ def _parse_grasp(raw: Any, where: Where, defaults: Mapping[str, Any],
     if not isinstance(raw, dict):
         raise where.error("must be an object")
     grasp_id = get_field(raw, "id", where, str)
+    if not grasp_id.strip():
+        raise where.at("id").error("must name the grasp, got an empty id")
     where = Where(where.source, f"{where.prefix} (id {grasp_id!r})")
     allowed = _FIELDS["grasp"] | (RECORD_FIELDS if version >= 2 else set())
     check_fields(raw, allowed, "grasp", where)
@@ -147,6 +152,19 @@ def _parse_grasp(raw: Any, where: Where, defaults: Mapping[str, Any],
     return grasp, GraspRecord.from_grasp_dict(raw, where)
 
 
+class _DuplicateKey(ValueError):
+    """A JSON object with one key twice (``json`` would silently keep the last)."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    document: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in document:
+            raise _DuplicateKey(key)
+        document[key] = value
+    return document
+
+
 def load_grasps(path: str | Path) -> GraspSet:
     """Read and validate a grasp file.
 
@@ -158,9 +176,12 @@ def load_grasps(path: str | Path) -> GraspSet:
     path = Path(path)
     where = Where(str(path))
     try:
-        document = json.loads(path.read_text(encoding="utf-8"))
+        document = json.loads(path.read_text(encoding="utf-8"), object_pairs_hook=_unique_keys)
     except FileNotFoundError as err:
         raise where.error("grasp file not found") from err
+    except _DuplicateKey as err:
+        raise where.error(f"the key {err.args[0]!r} appears twice in one object (JSON keeps "
+                          "only the last; remove one)") from err
     except (OSError, UnicodeDecodeError) as err:
         raise where.error(f"cannot read: {err}") from err
     except json.JSONDecodeError as err:
