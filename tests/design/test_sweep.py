@@ -465,3 +465,28 @@ def test_tasks_pause_the_collector_and_restore_it_whatever_the_threads_do() -> N
         assert not gc.isenabled()  # a collector the caller turned off stays off
     finally:
         gc.enable()
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("approaches_per_object", 0, "approaches per object must be 1 to"),
+    ("approaches_per_object", 200_001, "approaches per object must be 1 to 200000"),
+    ("rolls", 0, "rolls per face-grid point must be 1 to 360"),
+    ("rolls", 361, "rolls per face-grid point must be 1 to 360"),
+])
+def test_a_sweep_too_large_to_be_meant_is_refused(field: str, value: int, message: str) -> None:
+    """An approach file's 100 000 rolls used to hang the pool for minutes before anything."""
+    with pytest.raises(InputError, match=message):
+        replace(_spec(), **{field: value})
+
+
+def test_an_approach_file_names_its_field_when_out_of_range(tmp_path: Path) -> None:
+    import json
+
+    from underact.design.approach_file import load_approach_file
+
+    path = tmp_path / "approaches.json"
+    for field, value in (("rolls", 361), ("per_object", 200_001)):
+        path.write_text(json.dumps({"version": 1, "objects": [{"source": "glass"}],
+                                    field: value}))
+        with pytest.raises(InputError, match=rf"approaches.json: {field}: must be 1 to"):
+            load_approach_file(path)

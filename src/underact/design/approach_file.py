@@ -27,7 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from underact.design.sweep import ObjectSpec
+from underact.analysis.pools import MAX_APPROACHES_PER_OBJECT
+from underact.design.sweep import MAX_ROLLS, ObjectSpec
 from underact.exceptions import InputError
 from underact.model.file_fields import Where, check_fields, get_field, read_text
 from underact.model.objects import Unit, get_object
@@ -69,9 +70,10 @@ def load_approach_file(path: str | Path) -> ApproachFile:
                                         f"version {VERSION}")
     per_object = get_field(document, "per_object", where, int, 400)
     rolls = get_field(document, "rolls", where, int, 2)
-    for name, value in (("per_object", per_object), ("rolls", rolls)):
-        if value < 1:
-            raise where.at(name).error(f"must be ≥ 1, got {value}")
+    for name, value, most in (("per_object", per_object, MAX_APPROACHES_PER_OBJECT),
+                              ("rolls", rolls, MAX_ROLLS)):
+        if not 1 <= value <= most:
+            raise where.at(name).error(f"must be 1 to {most}, got {value}")
     raw = get_field(document, "objects", where, list)
     if not raw:
         raise where.at("objects").error("list at least one object")

@@ -50,6 +50,7 @@ from underact.analysis.closing import (
     closing_grasps,
     trace_closing,
 )
+from underact.analysis.pools import MAX_APPROACHES_PER_OBJECT
 from underact.analysis.result import Verdict
 from underact.design.design_file import DesignParameter, DesignSpace
 from underact.design.linear_design import design_variant
@@ -182,6 +183,10 @@ class ObjectSpec:
         return obj
 
 
+MAX_ROLLS = 360
+"""Most roll angles per face-grid point of a sweep's approaches."""
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SweepSpec:
     """Everything a sweep's evaluation depends on (hashed into the store's run hash).
@@ -221,9 +226,12 @@ class SweepSpec:
     def __post_init__(self) -> None:
         if self.block < 1:
             raise InputError(f"block must be ≥ 1 approach, got {self.block}")
-        if self.approaches_per_object < 1:
-            raise InputError(f"approaches per object must be ≥ 1, got "
-                             f"{self.approaches_per_object}")
+        if not 1 <= self.approaches_per_object <= MAX_APPROACHES_PER_OBJECT:
+            raise InputError(f"approaches per object must be 1 to {MAX_APPROACHES_PER_OBJECT} "
+                             f"(the paper used 400), got {self.approaches_per_object}")
+        if not 1 <= self.rolls <= MAX_ROLLS:
+            raise InputError(f"rolls per face-grid point must be 1 to {MAX_ROLLS} (one per "
+                             f"degree), got {self.rolls}")
         names = [o.source for o in self.objects]
         if not names or len(set(names)) != len(names):
             raise InputError(f"sweep objects must be unique and at least one, got {names}")
