@@ -214,7 +214,8 @@ def test_a_mesh_warning_is_one_line_on_stderr(tmp_path: Path, capsule: Path) -> 
     assert "unit" in lines[0] and ".py:" not in result.stderr
 
 
-def test_report_and_closing_say_what_they_could_not_do(tmp_path: Path) -> None:
+def test_report_and_closing_say_what_they_could_not_do(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     from underact.model.sdm_hand import sdm_hand_xml
 
     hand, design = tmp_path / "hand.xml", tmp_path / "design.toml"
@@ -228,6 +229,17 @@ def test_report_and_closing_say_what_they_could_not_do(tmp_path: Path) -> None:
     _refused(_invoke("closing", out, "--design", 0, "--grasp", 0, "--png", tmp_path / "c.jpg"),
              "--png", ".png")
     assert not (tmp_path / "c.jpg").exists()
+    from underact.design import sweep_replay
+
+    def no_rerun(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the output path is checked before the re-run")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(sweep_replay, "replay", no_rerun)
+        _refused(_invoke("closing", out, "--design", 0, "--grasp", 0, "--out", tmp_path),
+                 "--out", "is a folder")
+        _refused(_invoke("closing", out, "--design", 0, "--grasp", 0, "--png",
+                         tmp_path / "missing" / "c.png"), "--png", "does not exist")
     hand.write_text(sdm_hand_xml().replace("<mujoco", "<mujoco ", 1), encoding="utf-8")
     _refused(_invoke("closing", out, "--design", 0, "--grasp", 0), "has changed since the run",
              str(hand))

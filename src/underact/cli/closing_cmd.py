@@ -12,6 +12,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from underact.cli.checks import check_output_file
 from underact.cli.common import console, guard
 
 __all__ = ["EPILOG", "closing"]
@@ -53,8 +54,10 @@ def closing(
         )
         from underact.exceptions import InputError
 
-        if png is not None and png.suffix.lower() != ".png":
-            raise InputError(f"--png {png}: the picture is a PNG; give a file name ending in .png")
+        if out is not None:  # before the re-run: a bad path wastes no work
+            check_output_file(out, run_folder / "results.sqlite", option="--out")
+        if png is not None:
+            check_output_file(png, run_folder / "results.sqlite", option="--png", suffix=".png")
         spec = spec_from_run(run_folder)
         with SweepStore.open_read_only(run_folder / "results.sqlite") as store:
             stored = store.row(design, grasp)
