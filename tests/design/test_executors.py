@@ -276,3 +276,22 @@ def test_serial_stream_yields_each_result_before_running_the_next_task() -> None
         assert isinstance(executor, SerialExecutor)
         for n, square in stream_results(executor, task, range(5), max_in_flight=4):
             assert ran == list(range(n + 1)) and square == n * n  # nothing ran ahead
+
+
+@pytest.mark.parametrize("method", ["fork", "forkserver", "spawn"])
+def test_local_workers_live_under_every_start_method(method: str) -> None:
+    """A fork server is the workers' parent (Python 3.14's default on Linux): the orphan
+    check must still see a live driver, past a few of its one-second polls."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from underact.design import executors
+
+    if method not in multiprocessing.get_all_start_methods():
+        pytest.skip(f"no {method} here")
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context(method),
+                             initializer=executors._start_worker,
+                             initargs=(os.getpid(),)) as pool:
+        assert pool.submit(time.sleep, 2.5).result(timeout=60) is None
+        assert pool.submit(os.getpid).result(timeout=60) > 0

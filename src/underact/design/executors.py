@@ -136,8 +136,8 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
       print a traceback, and one hit in a task would send a KeyboardInterrupt back as its
       result. The workers ignore it; the driver stops them.
     * A driver killed on its own (``kill PID``, SIGKILL, the out-of-memory killer) cannot stop
-      them: each worker checks every second that its parent is still the process that started
-      it, and exits when it is not, so no orphan keeps computing (or holding files open).
+      them: each worker checks every second that the driver is still there, and exits when it
+      is not, so no orphan keeps computing (or holding files open). POSIX only.
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers must be an integer ≥ 1, got {workers!r}")
@@ -146,16 +146,33 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
 
 
 def _start_worker(driver: int) -> None:
-    """Worker initializer (:func:`process_pool`): ignore Ctrl-C, exit when ``driver`` dies."""
+    """Worker initializer (:func:`process_pool`): ignore Ctrl-C, exit when ``driver`` dies.
+
+    The parent of a worker is the driver (``fork``, ``spawn``) or a fork server (Python 3.14's
+    default on Linux), so the check watches both: the parent it started with, and the driver.
+    On Windows (no reparenting, and ``os.kill`` terminates) there is no such check.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_exit_when_orphaned, args=(driver,), name="underact-orphan-check",
-                     daemon=True).start()
+    if os.name == "posix":
+        threading.Thread(target=_exit_when_orphaned, args=(driver, os.getppid()),
+                         name="underact-orphan-check", daemon=True).start()
 
 
-def _exit_when_orphaned(driver: int) -> None:
-    while os.getppid() == driver:
+def _exit_when_orphaned(driver: int, parent: int) -> None:
+    while os.getppid() == parent and _alive(driver):
         time.sleep(_ORPHAN_POLL)
     os._exit(70)  # EX_SOFTWARE: the driver is gone, nobody will read this worker's results
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (POSIX: signal 0 only checks)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, as another user's process
+        return True
+    return True
 
 
 @contextmanager
