@@ -146,8 +146,6 @@ def _given_objects(names: tuple[str, ...], unit: str, mu: float | None,
                                           mu=mu), name) for name in names)
 
 
-
-
 @contextmanager
 def _note_on_interrupt(store_path: Path) -> Iterator[None]:
     """On Ctrl-C: say what is stored and how to go on, then exit with :data:`EXIT_INTERRUPTED`.
