@@ -578,3 +578,23 @@ def test_a_commands_own_exit_and_errors_are_not_taken_for_interrupts(
     assert capsys.readouterr().err == "error: InputError: a reason\n"
     with pytest.raises(ImportError):
         guard(lambda: (_ for _ in ()).throw(ImportError("no module")))
+
+
+def test_hand_shows_and_writes_a_builtin_hand(tmp_path: Path,
+                                              files: tuple[Path, Path]) -> None:
+    """`underact hand NAME --mjcf` is how a built-in hand becomes a file for the other commands
+    (their missing-file error says so)."""
+    from underact.model.builtin_hands import load_hand
+    from underact.model.hand import Hand
+
+    out = tmp_path / "paper-gripper.xml"
+    result = CliRunner().invoke(app, ["hand", "paper-gripper", "--mjcf", str(out)])
+    assert result.exit_code == 0, (result.stdout, result.stderr)
+    written, builtin = Hand.from_file(out), load_hand("paper-gripper")
+    assert written.joint_names == builtin.joint_names
+    np.testing.assert_array_equal(written.joint_stiffness, builtin.joint_stiffness)
+    np.testing.assert_array_equal(written.joint_ranges, builtin.joint_ranges)
+    missing = CliRunner().invoke(app, ["analyze", "paper-gripper", str(files[1]), "-t",
+                                       "hand=1"])
+    assert missing.exit_code == 1
+    assert "is a built-in hand" in missing.stderr and "--mjcf" in missing.stderr

@@ -192,11 +192,14 @@ def _check_demo_files(hand_path: Path, grasps_path: Path, hand_xml: str) -> None
 def _exported_mjcf(model: Hand, hand_file: Path, urdf: bool, mjcf: Path) -> str:
     """What ``hand --mjcf`` writes; a file already there is only rewritten if it is the same."""
     from underact.exceptions import InputError
+    from underact.model.builtin_hands import BUILTIN_HANDS, builtin_hand_xml
 
     named = str(hand_file).replace("--", "- -")  # '--' may not appear in a comment
-    text = (f"<!-- written by underact from the {'URDF' if urdf else 'MJCF'} {named}; add "
-            "<tendon>, <actuator> and joint stiffness/springref here -->\n"
-            + str(model.make_spec().to_xml()))
+    builtin = not hand_file.exists() and str(hand_file) in BUILTIN_HANDS
+    source = ("built-in hand" if builtin else "URDF" if urdf else "MJCF") + f" {named}"
+    text = (f"<!-- written by underact from the {source}; add <tendon>, <actuator> and joint "
+            "stiffness/springref here -->\n"  # a built-in's own text (MuJoCo's writer rounds)
+            + (builtin_hand_xml(str(hand_file)) if builtin else str(model.make_spec().to_xml())))
     if mjcf.is_file() and mjcf.read_text(encoding="utf-8", errors="replace") != text:
         raise InputError(f"--mjcf {mjcf}: the file exists (your edits, or another file) and "
                          "writing would replace it; choose another name or remove it first")
@@ -213,17 +216,20 @@ def hand(
 ) -> None:
     """Show what underact reads from a hand: joints, springs, limits, tendons, actuators.
 
+    HAND.xml may also name a built-in hand (paper-gripper, two-finger, planar-gripper, sdm);
+    with --mjcf its MJCF is written, to edit or to analyse grasps with.
+
     Example: underact hand gripper.urdf --mjcf gripper.xml
     """
     def run() -> int:
         from underact.atomic import write_text_atomic
         from underact.cli.render import render_hand
-        from underact.model.hand import Hand
+        from underact.model.builtin_hands import load_hand
         from underact.model.urdf import is_urdf
 
         if mjcf is not None:
             check_output_file(mjcf, hand_file, option="--mjcf")
-        model = Hand.from_file(hand_file)
+        model = load_hand(hand_file)  # a file, or a built-in hand by name
         urdf = is_urdf(hand_file)
         text = _exported_mjcf(model, hand_file, urdf, mjcf) if mjcf is not None else ""
         render_hand(model, console())

@@ -220,7 +220,7 @@ class Hand:
         """
         path = Path(path)
         if not path.is_file():
-            raise ModelError(f"{path}: hand file not found")
+            raise ModelError(f"{path}: hand file not found{_builtin_hint(path)}")
         spec = urdf_spec(path) if is_urdf(path) else None
         try:
             model = spec.compile() if spec else mujoco.MjModel.from_xml_path(str(path))
@@ -677,6 +677,17 @@ class _MuJoCoViews:
     body_quat: FloatArray
     qpos: FloatArray
     ten_j: FloatArray
+
+
+def _builtin_hint(path: Path) -> str:
+    """Where a missing hand file is named like a built-in hand: how to get that hand."""
+    from underact.model.builtin_hands import BUILTIN_HANDS
+
+    name = str(path)
+    if name not in BUILTIN_HANDS:
+        return ""
+    return (f" ({name!r} is a built-in hand: load_hand({name!r}) in Python; "
+            f"'underact hand {name} --mjcf {name}.xml' writes its MJCF)")
 
 
 def _read_only(array: FloatArray) -> FloatArray:
