@@ -428,6 +428,9 @@ BAD_INPUT: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
                            "--grid", SMALL_GRID), ("empty name",)),
     "empty-grid": (("sdm", "--approaches", "4", "--objects", "glass,mug", "--grid", ""),
                    ("grid (--grid)",)),
+    "workers-with-a-scheduler": (("sdm", "--approaches", "4", "--objects", "glass,mug",
+                                  "--grid", SMALL_GRID, "--workers", "2", "--scheduler",
+                                  "tcp://127.0.0.1:1"), ("--workers", "--scheduler")),
     "unit-on-built-ins": (("sdm", "--approaches", "4", "--objects", "glass,mug", "--unit", "mm",
                            "--grid", SMALL_GRID), ("--unit mm applies to mesh files",)),
 }

@@ -48,6 +48,12 @@ class SweepOptions:
     parquet: bool
     designs_per_task: int = DESIGNS_PER_TASK
 
+    def __post_init__(self) -> None:
+        if self.scheduler is not None and self.workers != 1:
+            raise InputError("--workers starts local processes; with --scheduler the "
+                             "cluster's workers run the tasks ('dask worker ADDRESS' starts "
+                             "them): leave --workers out")
+
 
 def _approaches(value: str, objects: str | None) -> tuple[tuple[ObjectSpec, ...] | None, int, int]:
     """(objects from a file or None, per object, rolls) of ``--approaches``."""
