@@ -228,3 +228,23 @@ def test_a_mesh_in_the_wrong_unit_is_refused_before_millions_of_approaches(
     count = int(result.stderr.split("would take ")[1].split()[0])
     assert count > 200_000
     assert not (tmp_path / "pool.json").exists()
+
+
+def test_a_ctrl_c_stops_pool_generation_workers_at_once() -> None:
+    """The workers ignore Ctrl-C (the driver stops them), so the driver must not wait for
+    their queued tasks: it used to take the rest of the pool's work to exit."""
+    import time
+
+    from underact.cli.pool_run import _executor
+
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        with _executor(2) as executor:
+            assert executor is not None
+            futures = [executor.submit(time.sleep, 30) for _ in range(6)]
+            time.sleep(0.5)
+            raise KeyboardInterrupt
+    assert time.monotonic() - start < 10
+    assert all(f.done() for f in futures)
+    with _executor(1) as serial:
+        assert serial is None  # one worker: generate_pool runs in this process

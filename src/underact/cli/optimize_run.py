@@ -19,7 +19,7 @@ from underact.cli.checks import check_grasps_fit, make_run_folder, warn_if_other
 from underact.cli.common import console
 from underact.cli.staging import staged_outputs
 from underact.design.design_file import DesignSpace
-from underact.design.executors import process_pool
+from underact.design.executors import local_processes
 from underact.design.global_qp import DesignBounds, GlobalDesignResult
 from underact.design.gripper_study import GripperStudy, StudyRow
 from underact.design.store import lock_file
@@ -141,7 +141,7 @@ def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
     objects = [builtin_object(name) for name in POOL_OBJECTS]
     with err.status(f"generating the default pool ({len(objects)} objects)"):
         if workers > 1:
-            with process_pool(workers) as executor:
+            with local_processes(workers) as executor:
                 result = generate_pool(hand, objects, settings=settings, executor=executor)
         else:
             result = generate_pool(hand, objects, settings=settings)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from concurrent.futures import Executor
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -44,16 +45,11 @@ def run_generate(*, hand: str, object_names: list[str], out: Path, spacing: floa
                for name in object_names]
     settings = PoolSettings(spacing=spacing, rolls=rolls, min_epsilon=min_epsilon,
                             epsilon_linf=linf)
-    executor = _executor(workers)
-    try:
-        with eta_progress() as progress:
-            task = progress.add_task("approaches", total=None)
-            result = generate_pool(
-                hand_model, objects, settings=settings, executor=executor, cache_dir=cache_dir,
-                progress=lambda done, total: progress.update(task, completed=done, total=total))
-    finally:
-        if executor is not None:
-            executor.shutdown()
+    with _executor(workers) as executor, eta_progress() as progress:
+        task = progress.add_task("approaches", total=None)
+        result = generate_pool(
+            hand_model, objects, settings=settings, executor=executor, cache_dir=cache_dir,
+            progress=lambda done, total: progress.update(task, completed=done, total=total))
     hand_path, hand_sha = _hand_reference(hand, out)
     save_grasps(out, result.grasps, hand_path=hand_path, hand_sha256=hand_sha,
                 objects=result.objects, records=result.records,
@@ -204,7 +200,8 @@ def _read_symmetry(path: Path, hand: Hand) -> Symmetry:
         raise InputError(f"{path}: {err}") from err
 
 
-def _executor(workers: int) -> Executor | None:
-    from underact.design.executors import process_pool
+def _executor(workers: int) -> AbstractContextManager[Executor | None]:
+    """Local worker processes (stopped at once on a Ctrl-C), or None: in this process."""
+    from underact.design.executors import local_processes
 
-    return process_pool(workers) if workers > 1 else None
+    return local_processes(workers) if workers > 1 else nullcontext()

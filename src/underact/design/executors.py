@@ -36,8 +36,8 @@ from typing import Any, ParamSpec, TypeVar
 
 from underact.exceptions import InputError, MissingDependency
 
-__all__ = ["SerialExecutor", "describe_executor", "executor_slots", "open_executor",
-           "process_pool", "stream_results"]
+__all__ = ["SerialExecutor", "describe_executor", "executor_slots", "local_processes",
+           "open_executor", "process_pool", "stream_results"]
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -125,7 +125,7 @@ def open_executor(*, workers: int = 1, scheduler: str | None = None,
         finally:
             serial.shutdown()
     else:
-        with _process_pool(workers) as pool:
+        with local_processes(workers) as pool:
             yield pool
 
 
@@ -176,7 +176,12 @@ def _alive(pid: int) -> bool:
 
 
 @contextmanager
-def _process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+def local_processes(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """:func:`process_pool`, shut down on exit (at once on an exception).
+
+    On a normal exit it waits for the tasks; on an exception (a Ctrl-C included) it cancels
+    them and stops the workers without waiting for the running ones.
+    """
     pool = process_pool(workers)
     clean = False
     try:
