@@ -114,3 +114,22 @@ def test_a_bad_parameter_off_the_grid_is_refused_before_the_store(
 def test_a_good_design_file_passes_on_or_off_the_grid(tmp_path: Path, design: str,
                                                       grid: str) -> None:
     check_designs(_spec(tmp_path, design, grid))
+
+
+def test_a_spring_the_grid_sets_need_not_be_in_the_mjcf(tmp_path: Path) -> None:
+    """The MJCF's distal springs are 0; every design of the grid sets them: a valid sweep. Off
+    the grid they keep the MJCF's 0, and the hand cannot close: refused."""
+    text = two_finger_xml()
+    for side in ("left", "right"):
+        joint = f'<joint name="{side}_j3" type="hinge" axis="0 1 0" range="0 1.6" '
+        assert text.count(joint + 'stiffness="0.01"') == 1
+        text = text.replace(joint + 'stiffness="0.01"', joint + 'stiffness="0"')
+    spec = _spec(tmp_path, GOOD, BOTH)
+    (tmp_path / "hand.xml").write_text(text)
+    on_grid = sweep_spec(tmp_path / "hand.xml", tmp_path / "design.toml", BOTH, ["can"],
+                         approaches_per_object=4, force=spec.closing_force())
+    check_designs(on_grid)
+    off_grid = sweep_spec(tmp_path / "hand.xml", tmp_path / "design.toml", "distal_arm=0.006",
+                          ["can"], approaches_per_object=4, force=spec.closing_force())
+    message = _refused(off_grid, tmp_path / "results.sqlite")
+    assert "needs a spring" in message and "left_j3" in message

@@ -667,43 +667,63 @@ def _mechanism(cache: _WorkerCache, spec: SweepSpec,
 
 
 def check_designs(spec: SweepSpec) -> None:
-    """Try every parameter of the design file on the hand, each on its own.
+    """Try every parameter of the design file on the hand, and every grid value.
 
     Run before a sweep or search stores anything, so that a design the hand cannot take (a
     tendon or joint the design file names but the MJCF lacks, a zero stiffness) is refused
-    up front rather than by the first worker. Every parameter's names are checked, on the grid
-    or not (off the grid it keeps its MJCF value); then each grid value, with every other
-    parameter at its MJCF value, so that an error is that parameter's own. (A search's grid
-    holds the bounds it searches between.)
+    up front rather than by the first worker. First every parameter's names, each on its own,
+    on the grid or not (off the grid it keeps its MJCF value); then the grid's first design;
+    then each grid value with the other axes at their first value. So an error names the
+    parameter that is wrong. (A search's grid holds the bounds it searches between.)
 
     Raises
     ------
     InputError
         Naming the design file, the parameter and its field (``entries``/``joints``) or grid
         value.
-    ModelError
-        The base hand itself cannot close (a joint without a spring in its MJCF).
     """
-    TendonMechanism(spec.hand)  # the base: what every parameter's check starts from
-    grid = {a.name: a.values for a in spec.grid}
     for parameter in spec.space.parameters:
-        _check_parameter(spec, parameter, grid.get(parameter.name, ()))
+        _check_names(spec, parameter)
+    first = {a.name: a.values[0] for a in spec.grid}
+    _check_design(spec, first, "")
+    for axis in spec.grid:
+        for value in axis.values[1:]:
+            _check_design(spec, {**first, axis.name: value}, axis.name)
 
 
-def _check_parameter(spec: SweepSpec, parameter: DesignParameter,
-                     values: Sequence[float]) -> None:
-    """One parameter on the base hand: its names, then each of its grid ``values``."""
-    where = f"{spec.space.source}: parameter {parameter.name!r}"
+def _check_names(spec: SweepSpec, parameter: DesignParameter) -> None:
+    """The tendons and joints ``parameter`` names exist on the hand (it alone set)."""
     field = "joints" if parameter.kind == "stiffness" else "entries"
     try:
         _grid_variant(spec.hand, spec.space, {parameter.name: parameter.low})
     except UnderactError as err:
-        raise InputError(f"{where} ({field}): {err}") from err
-    for value in values:
-        try:
-            TendonMechanism(_grid_variant(spec.hand, spec.space, {parameter.name: value}))
-        except UnderactError as err:
-            raise InputError(f"{where} = {value:g}: {err}") from err
+        raise InputError(f"{spec.space.source}: parameter {parameter.name!r} ({field}): "
+                         f"{err}") from err
+
+
+def _check_design(spec: SweepSpec, values: Mapping[str, float], varied: str) -> None:
+    """The hand at ``values`` can close, or an InputError naming ``varied`` and its value.
+
+    For the first design (``varied`` empty) it names the value that fails on its own, if one
+    does, else the whole design.
+    """
+    try:
+        TendonMechanism(_grid_variant(spec.hand, spec.space, values))
+    except UnderactError as err:
+        if not varied:
+            varied = next((name for name in values if not _closes(spec, {name: values[name]})),
+                          "")
+        where = (f"parameter {varied!r} = {values[varied]:g}" if varied
+                 else f"the design {dict(values)}")
+        raise InputError(f"{spec.space.source}: {where}: {err}") from err
+
+
+def _closes(spec: SweepSpec, values: Mapping[str, float]) -> bool:
+    try:
+        TendonMechanism(_grid_variant(spec.hand, spec.space, values))
+    except UnderactError:
+        return False
+    return True
 
 
 def grid_space(spec: SweepSpec) -> DesignSpace:
