@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any, NoReturn, TextIO
 
@@ -36,26 +38,36 @@ def guard(run: Any) -> None:
     the search say first what their store holds).
     """
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), on_interrupt(_interrupted):
             warnings.showwarning = _show_warning
             code = run()
     except UnderactError as err:
-        if caused_by_interrupt(err):
-            _interrupted()
         if STATE["debug"]:
             raise
         print_error(err)
         raise typer.Exit(EXIT_ERROR) from None
-    except KeyboardInterrupt:
-        _interrupted()
-    except (typer.Exit, typer.Abort, typer.TyperException):  # the command's own exit
-        raise
-    except Exception as err:  # a Ctrl-C during a C extension's import arrives as ImportError
-        if not caused_by_interrupt(err):
-            raise
-        _interrupted()
     if code:
         raise typer.Exit(code)
+
+
+@contextmanager
+def on_interrupt(say: Callable[[], NoReturn]) -> Iterator[None]:
+    """Call ``say`` (which exits) for a Ctrl-C in the block, however it arrives.
+
+    As a KeyboardInterrupt, or as another exception caused by one (a Ctrl-C during a C
+    extension's import arrives as ImportError; an error raised while handling it). A command's
+    own typer exit passes through.
+    """
+    try:
+        yield
+    except KeyboardInterrupt:
+        say()
+    except (typer.Exit, typer.Abort, typer.TyperException):
+        raise
+    except Exception as err:
+        if not _caused_by_interrupt(err):
+            raise
+        say()
 
 
 def _interrupted() -> NoReturn:
@@ -63,7 +75,7 @@ def _interrupted() -> NoReturn:
     raise typer.Exit(EXIT_INTERRUPTED) from None
 
 
-def caused_by_interrupt(error: BaseException) -> bool:
+def _caused_by_interrupt(error: BaseException) -> bool:
     """Whether a KeyboardInterrupt is in ``error``'s chain of causes and contexts."""
     seen: set[int] = set()
     while error is not None and id(error) not in seen:

@@ -20,7 +20,7 @@ from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
 from underact.cli.checks import make_run_folder
-from underact.cli.common import EXIT_INTERRUPTED, caused_by_interrupt, console, eta_progress
+from underact.cli.common import EXIT_INTERRUPTED, console, eta_progress, on_interrupt
 from underact.design.store import lock_file
 from underact.design.sweep import (
     DESIGNS_PER_TASK,
@@ -159,16 +159,8 @@ def _note_on_interrupt(store_path: Path) -> Iterator[None]:
     It wraps a whole command (computing and writing the outputs), outside the executor and the
     store, so that both are closed when it speaks.
     """
-    try:
+    with on_interrupt(lambda: _say_what_is_stored(store_path)):
         yield
-    except (typer.Exit, typer.Abort, typer.TyperException):
-        raise
-    except Exception as error:  # a Ctrl-C during a C extension's import arrives as ImportError
-        if not caused_by_interrupt(error):
-            raise
-        _say_what_is_stored(store_path)
-    except KeyboardInterrupt:
-        _say_what_is_stored(store_path)
 
 
 def _say_what_is_stored(store_path: Path) -> NoReturn:

@@ -707,23 +707,23 @@ def _check_design(spec: SweepSpec, values: Mapping[str, float], varied: str) -> 
     For the first design (``varied`` empty) it names the value that fails on its own, if one
     does, else the whole design.
     """
+    err = _closing_error(spec, values)
+    if err is None:
+        return
+    if not varied:
+        varied = next((name for name in values if _closing_error(spec, {name: values[name]})),
+                      "")
+    where = f"parameter {varied!r} = {values[varied]:g}" if varied else f"the design {dict(values)}"
+    raise InputError(f"{spec.space.source}: {where}: {err}") from err
+
+
+def _closing_error(spec: SweepSpec, values: Mapping[str, float]) -> UnderactError | None:
+    """Why the hand at ``values`` cannot close (None: it can)."""
     try:
         TendonMechanism(_grid_variant(spec.hand, spec.space, values))
     except UnderactError as err:
-        if not varied:
-            varied = next((name for name in values if not _closes(spec, {name: values[name]})),
-                          "")
-        where = (f"parameter {varied!r} = {values[varied]:g}" if varied
-                 else f"the design {dict(values)}")
-        raise InputError(f"{spec.space.source}: {where}: {err}") from err
-
-
-def _closes(spec: SweepSpec, values: Mapping[str, float]) -> bool:
-    try:
-        TendonMechanism(_grid_variant(spec.hand, spec.space, values))
-    except UnderactError:
-        return False
-    return True
+        return err
+    return None
 
 
 def grid_space(spec: SweepSpec) -> DesignSpace:

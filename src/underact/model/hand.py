@@ -39,7 +39,7 @@ import mujoco
 import numpy as np
 
 from underact.exceptions import ModelError, format_choices
-from underact.model.hand_values import check_values
+from underact.model.hand_values import check_values, mj_name
 from underact.model.pose import Pose
 from underact.model.urdf import is_urdf, urdf_spec
 from underact.typed import BoolArray, FloatArray
@@ -135,11 +135,6 @@ class KinematicsBatch:
                    at_upper_limit=np.array([k.at_upper_limit for k in kinematics]))
 
 
-def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int, fallback: str) -> str:
-    name = mujoco.mj_id2name(model, obj, index)
-    return name if name else f"{fallback}{index}"
-
-
 class Hand:
     """A compliant tendon hand loaded from MJCF.
 
@@ -166,12 +161,12 @@ class Hand:
         self._check_joints()
         self.base_body = self._find_base()
         self._base_id = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.base_body))
-        self.joint_names = tuple(_name(model, mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
+        self.joint_names = tuple(mj_name(model, mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
                                  for j in range(model.njnt))
         self.joint_types = tuple(_JOINT_TYPES[int(t)] for t in model.jnt_type)
-        self.body_names = tuple(_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body")
+        self.body_names = tuple(mj_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body")
                                 for b in range(1, model.nbody))
-        self.tendon_names = tuple(_name(model, mujoco.mjtObj.mjOBJ_TENDON, t, "tendon")
+        self.tendon_names = tuple(mj_name(model, mujoco.mjtObj.mjOBJ_TENDON, t, "tendon")
                                   for t in range(model.ntendon))
         check_values(model, self.source, self.joint_names, self.tendon_names)
         self.actuation = self._build_actuation()
@@ -339,7 +334,7 @@ class Hand:
 
     # ------------------------------------------------------------------ validation
     def _check_joints(self) -> None:
-        bad = [f"{_name(self._model, mujoco.mjtObj.mjOBJ_JOINT, j, 'joint')} "
+        bad = [f"{mj_name(self._model, mujoco.mjtObj.mjOBJ_JOINT, j, 'joint')} "
                f"({mujoco.mjtJoint(int(t)).name})"
                for j, t in enumerate(self._model.jnt_type) if int(t) not in _JOINT_TYPES]
         if bad:
@@ -352,7 +347,7 @@ class Hand:
     def _find_base(self) -> str:
         model = self._model
         roots = [b for b in range(1, model.nbody) if model.body_parentid[b] == 0]
-        names = [_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in roots]
+        names = [mj_name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in roots]
         if len(roots) != 1:
             raise ModelError(
                 f"{self.source}: the hand needs exactly one body under <worldbody> (its base), "
@@ -367,18 +362,18 @@ class Hand:
         columns: list[FloatArray] = []
         names: list[str] = []
         for index in range(model.ntext):
-            text_name = _name(model, mujoco.mjtObj.mjOBJ_TEXT, index, "text")
+            text_name = mj_name(model, mujoco.mjtObj.mjOBJ_TEXT, index, "text")
             if text_name.startswith(COACTUATION_PREFIX):
                 names.append(text_name[len(COACTUATION_PREFIX):])
                 columns.append(self._parse_coactuation(text_name, _text_data(model, index)))
         for index in range(model.nu):
             if int(model.actuator_trntype[index]) != int(mujoco.mjtTrn.mjTRN_TENDON):
-                actuator = _name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator")
+                actuator = mj_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator")
                 warnings.warn(
                     f"{self.source}: actuator {actuator!r} does not act on a tendon; "
                     "the tendon equilibrium analysis ignores it", ModelWarning, stacklevel=3)
                 continue
-            names.append(_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator"))
+            names.append(mj_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator"))
             columns.append(self._actuator_column(index))
         driven = np.zeros(model.ntendon, dtype=bool)
         for column in columns:
@@ -417,7 +412,7 @@ class Hand:
     def _actuator_column(self, index: int) -> FloatArray:
         gear = float(self._model.actuator_gear[index, 0])
         if not gear > 0:
-            name = _name(self._model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator")
+            name = mj_name(self._model, mujoco.mjtObj.mjOBJ_ACTUATOR, index, "actuator")
             raise ModelError(f"{self.source}: actuator {name!r}: tendon gear must be > 0 "
                              f"(a tendon can only pull), got {gear}")
         column = np.zeros(self._model.ntendon)

@@ -16,7 +16,7 @@ import numpy as np
 from underact.exceptions import ModelError
 from underact.typed import FloatArray
 
-__all__ = ["check_values"]
+__all__ = ["check_values", "mj_name"]
 
 _MAX_PROBLEMS = 6  # named in one message; the rest are counted
 
@@ -116,7 +116,7 @@ def _actuator_problems(model: mujoco.MjModel) -> list[str]:
     """Non-finite ``gear`` of tendon actuators (its sign is checked with the actuation)."""
     gear = np.asarray(model.actuator_gear, dtype=float)[:, 0]
     on_tendon = np.asarray(model.actuator_trntype) == int(mujoco.mjtTrn.mjTRN_TENDON)
-    return [f"actuator {_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(a), 'actuator')!r}: "
+    return [f"actuator {mj_name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(a), 'actuator')!r}: "
             f"gear is {float(gear[a]):g} (must be a finite number > 0)"
             for a in np.flatnonzero(on_tendon & ~np.isfinite(gear))]
 
@@ -152,10 +152,10 @@ def _object_label(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int) -> str:
             mujoco.mjtObj.mjOBJ_SITE: "site"}[obj]
     name = mujoco.mj_id2name(model, obj, index)
     if name or obj == mujoco.mjtObj.mjOBJ_BODY:
-        return f"{kind} {_name(model, obj, index, kind)!r}"
+        return f"{kind} {mj_name(model, obj, index, kind)!r}"
     body = model.geom_bodyid[index] if obj == mujoco.mjtObj.mjOBJ_GEOM else model.site_bodyid[index]
     return (f"{kind} {index} (unnamed) of body "
-            f"{_name(model, mujoco.mjtObj.mjOBJ_BODY, int(body), 'body')!r}")
+            f"{mj_name(model, mujoco.mjtObj.mjOBJ_BODY, int(body), 'body')!r}")
 
 
 def _not_finite(where: str, attribute: str, value: FloatArray | float, must: str) -> list[str]:
@@ -168,6 +168,7 @@ def _format(value: FloatArray | float) -> str:
     return " ".join(f"{float(v):g}" for v in np.atleast_1d(value))
 
 
-def _name(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int, fallback: str) -> str:
+def mj_name(model: mujoco.MjModel, obj: mujoco.mjtObj, index: int, fallback: str) -> str:
+    """The MJCF name of object ``index``, or ``fallback`` + index where it has none."""
     name = mujoco.mj_id2name(model, obj, index)
     return name if name else f"{fallback}{index}"
