@@ -244,12 +244,17 @@ def test_workers_of_a_killed_driver_exit_and_resume_is_not_locked_out(
 
 
 @pytest.mark.slow
-def test_ctrl_c_says_what_is_stored_and_resume_finishes_it(tmp_path: Path,
-                                                           big_reference: Path) -> None:
-    """SIGINT to the process group, as a terminal's Ctrl-C sends it to the driver and workers."""
+@pytest.mark.parametrize("executor", [("--workers", 2), ("--local-cluster", "--workers", 2)],
+                         ids=["process-pool", "dask-local-cluster"])
+def test_ctrl_c_says_what_is_stored_and_resume_finishes_it(
+        tmp_path: Path, big_reference: Path, executor: tuple[object, ...]) -> None:
+    """SIGINT to the process group, as a terminal's Ctrl-C sends it to the driver and workers:
+    one line, no worker's traceback or cancelled-task warning."""
+    if "--local-cluster" in executor:
+        pytest.importorskip("distributed")
     out, log = tmp_path / "interrupted", tmp_path / "interrupted.log"
     store = out / "results.sqlite"
-    process = _signalled(["sweep", "sdm", "--out", out, *BIG, "--workers", 2], store, log,
+    process = _signalled(["sweep", "sdm", "--out", out, *BIG, *executor], store, log,
                          signal.SIGINT)
     _wait_until_group_is_gone(process.pid)
     stored = _count(store)
@@ -257,8 +262,9 @@ def test_ctrl_c_says_what_is_stored_and_resume_finishes_it(tmp_path: Path,
     assert process.returncode == 130, text
     assert (f"interrupted: {stored} evaluations are stored in {store}; the same command with "
             "--resume continues from there") in " ".join(text.split())
-    assert "Traceback" not in text and 0 < stored < BIG_TOTAL
-    _ok(_invoke("sweep", "sdm", "--out", out, *BIG, "--workers", 2, "--resume"))
+    assert "Traceback" not in text and "CancelledError" not in text, text
+    assert 0 < stored < BIG_TOTAL
+    _ok(_invoke("sweep", "sdm", "--out", out, *BIG, *executor, "--resume"))
     assert _rows(out) == _rows(big_reference)
 
 

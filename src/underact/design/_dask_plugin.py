@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import signal
+import threading
 from typing import Any
 
 from distributed import WorkerPlugin
@@ -16,14 +18,34 @@ class DropTaskFailures(logging.Filter):
         return not str(record.msg).startswith("Compute Failed")
 
 
-class QuietTaskFailures(WorkerPlugin):
-    """Installs :class:`DropTaskFailures` on the worker's ``distributed.worker`` logger."""
+class DropCancellations(logging.Filter):
+    """Drops the warning that a task the driver cancelled "ended with CancelledError"."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        """False for the record of a cancelled task."""
+        return "ended with CancelledError" not in record.getMessage()
+
+
+class LocalWorkerManners(WorkerPlugin):
+    """What the workers of ``open_executor(local_cluster=True)`` do differently.
+
+    * They ignore Ctrl-C. A terminal's Ctrl-C reaches the whole process group, these workers
+      included; each one hit died printing two tracebacks. The driver stops them instead, as
+      it stops its local process pool.
+    * They drop the "Compute Failed" record of a failed task (:class:`DropTaskFailures`) and the
+      warnings of the tasks the driver cancelled (:class:`DropCancellations`): the driver
+      reports both.
+    """
 
     idempotent = True
 
     def setup(self, worker: Any) -> None:
-        """Add the filter once."""
+        """Ignore SIGINT (where this is the process's main thread) and add the filters once."""
         del worker
-        logger = logging.getLogger("distributed.worker")
-        if not any(isinstance(f, DropTaskFailures) for f in logger.filters):
-            logger.addFilter(DropTaskFailures())
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        for name, kind in (("distributed.worker", DropTaskFailures),
+                           ("distributed.worker.state_machine", DropCancellations)):
+            logger = logging.getLogger(name)
+            if not any(isinstance(f, kind) for f in logger.filters):
+                logger.addFilter(kind())

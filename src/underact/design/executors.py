@@ -229,8 +229,8 @@ def _dask_executor(*, workers: int, scheduler: str | None,
         client = _connect(distributed, scheduler, cluster, timeout)
         try:
             if cluster is not None:
-                from underact.design._dask_plugin import QuietTaskFailures
-                client.register_plugin(QuietTaskFailures(), name="underact-quiet-failures")
+                from underact.design._dask_plugin import LocalWorkerManners
+                client.register_plugin(LocalWorkerManners(), name="underact-local-workers")
             executor: Executor = client.get_executor(pure=False)
             clean = False
             try:
