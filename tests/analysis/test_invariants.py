@@ -109,16 +109,19 @@ def test_rigid_motion_of_the_whole_grasp_changes_nothing(grasp_index):
     a, b = analyze_grasp(hand, grasp, actuation=actuation), analyze_grasp(hand, moved,
                                                                           actuation=actuation)
     assert a.verdict is b.verdict
-    if a.verdict is Verdict.UNBALANCED:  # (a stable residual is solver noise below tolerance)
-        assert b.residual_norm == pytest.approx(a.residual_norm, rel=1e-6, abs=1e-8)
-        np.testing.assert_allclose(b.residual_force, rotate(quaternion, a.residual_force),
-                                   atol=1e-7)
-        if a.verdict is Verdict.UNBALANCED and len(grasp.contacts) == 2:  # forces determined
-            np.testing.assert_allclose(b.normal_forces, a.normal_forces, rtol=1e-5, atol=1e-8)
+    if a.verdict is Verdict.SLIP:  # the moved grasp's slip is certified too
+        assert b.compute_residuals().certificate <= 1.0
+        return
+    # the optimal residual is unique (a stable one is solver noise below the tolerance)
+    assert b.residual_norm == pytest.approx(a.residual_norm, rel=1e-6, abs=1e-8)
+    np.testing.assert_allclose(b.residual_force, rotate(quaternion, a.residual_force),
+                               atol=1e-7)
+    if a.verdict is Verdict.UNBALANCED and len(grasp.contacts) == 2:  # forces determined
+        np.testing.assert_allclose(b.normal_forces, a.normal_forces, rtol=1e-5, atol=1e-8)
 
 
-@pytest.mark.parametrize("upper", [None, 1e2, 1e4, 1e7])
-def test_a_loose_upper_tension_bound_does_not_change_the_verdict(upper: float | None) -> None:
+@pytest.mark.parametrize("upper", [1e2, 1e4, 1e7])
+def test_a_loose_upper_tension_bound_does_not_change_the_verdict(upper: float) -> None:
     """Once the bound exceeds the tensions the solution applies, it is not active: the verdict
     and the residual must be those of no upper bound (before, F counted the bound, and 1e7 N
     called a 1.3 N residual at 5.6 N of tension stable)."""
@@ -126,9 +129,8 @@ def test_a_loose_upper_tension_bound_does_not_change_the_verdict(upper: float | 
 
     hand, grasps = underact.load_demo()
     pinch = next(g for g in grasps if g.id == "fingertip_pinch")
-    bounds = underact.TensionBounds() if upper is None else underact.TensionBounds(
-        upper={"hand": upper})
-    result = underact.analyze_grasp(hand, pinch, actuation=bounds)
+    result = underact.analyze_grasp(hand, pinch,
+                                    actuation=underact.TensionBounds(upper={"hand": upper}))
     reference = underact.analyze_grasp(hand, pinch, actuation=underact.TensionBounds())
     assert np.max(result.tendon_tensions) < 1e2  # the bound is slack in every case
     assert result.residual_norm == pytest.approx(reference.residual_norm, rel=1e-6)

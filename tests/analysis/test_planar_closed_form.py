@@ -92,8 +92,6 @@ def test_frictionless_forces_match_moment_balance(n_links, backend, rng):
 
 
 def test_slip_certificate_is_a_farkas_proof(rng):
-    finger, q, s = random_case(rng, 3)
-    hand = make_hand([finger])
     for _ in range(50):
         finger, q, s = random_case(rng, 3)
         if np.min(expected_forces(finger, q, s, 5.0)) < -1e-3:
@@ -145,7 +143,7 @@ def test_friction_moves_the_two_link_boundary_as_predicted():
                                                             np.cos(np.pi / 64)),
                                   actuation=actuation, friction_edges=64)
     assert with_64_edges.is_feasible
-    # at the predicted force balance, the first contact needs exactly the closed form
+    # at the predicted force balance, the link-2 contact needs exactly f_2 = τ_2 / s_2
     assert with_64_edges.normal_forces[1] == pytest.approx(f2, rel=1e-6)
 
 
@@ -171,16 +169,26 @@ def test_joint_on_limit_gets_a_one_sided_reaction():
 
 
 def test_scaling_the_actuation_scales_the_forces(rng):
-    finger = make_finger(3)
-    for _ in range(100):
+    """Without springs every torque is δ·r, so the equilibrium problem at δ = 7 N is the one at
+    1 N scaled by 7: the same verdict, and 7 times the residual wrench (unique: the projection
+    of 0 onto a convex set) and the contact forces."""
+    for _ in range(100):  # a case the closed form says the contacts can hold (no slip)
         finger, q, s = random_case(rng, 3)
-        if np.min(expected_forces(finger, q, s, 10.0)) > 0:
+        stiffless = make_finger(3, moment_arms=finger.moment_arms, stiffness=(0.0, 0.0, 0.0))
+        if np.min(expected_forces(stiffless, q, s, 1.0)) > 0:
             break
-    stiffless = make_finger(3, moment_arms=finger.moment_arms, stiffness=(0.0, 0.0, 0.0))
     hand = make_hand([stiffless])
     grasp = perpendicular_grasp(stiffless, q, s, 0.4)
     one = analyze_grasp(hand, grasp, actuation=GivenTension({"f_flexor": 1.0}))
     seven = analyze_grasp(hand, grasp, actuation=GivenTension({"f_flexor": 7.0}))
-    assert one.verdict is seven.verdict
+    assert one.verdict is seven.verdict is not Verdict.SLIP
+    assert one.residual_norm > 1e-6  # not a trivially zero case
     np.testing.assert_allclose(seven.residual_norm, 7.0 * one.residual_norm, rtol=1e-6,
                                atol=1e-9)
+    np.testing.assert_allclose(seven.residual_force, 7.0 * one.residual_force, rtol=1e-6,
+                               atol=1e-9)
+    assert one.normal_forces.max() > 1e-6
+    np.testing.assert_allclose(seven.normal_forces, 7.0 * one.normal_forces, rtol=1e-6,
+                               atol=1e-9)
+    np.testing.assert_allclose(seven.tangential_forces, 7.0 * one.tangential_forces,
+                               rtol=1e-6, atol=1e-9)

@@ -21,7 +21,9 @@ SETTINGS = PoolSettings(spacing=0.03, rolls=2, chunk_size=16)
 
 @pytest.fixture(scope="module")
 def can_pool() -> PoolResult:
-    return generate_pool(load_hand("two-finger"), [builtin_object("can")], settings=SETTINGS)
+    result = generate_pool(load_hand("two-finger"), [builtin_object("can")], settings=SETTINGS)
+    assert len(result.grasps) >= 10  # the tests below loop over its grasps
+    return result
 
 
 def _save(path: Path, result: PoolResult) -> bytes:

@@ -41,6 +41,7 @@ def pool() -> tuple[underact.Hand, list[Grasp]]:
     hand = load_hand("two-finger")
     generated = generate_pool(hand, [builtin_object("glass")],
                               settings=PoolSettings(spacing=0.03, epsilon_linf=False))
+    assert len(generated.grasps) >= 10  # the tests below loop over its grasps
     return hand, list(generated.grasps)
 
 

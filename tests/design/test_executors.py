@@ -274,8 +274,11 @@ def test_serial_stream_yields_each_result_before_running_the_next_task() -> None
 
     with open_executor(workers=1) as executor:
         assert isinstance(executor, SerialExecutor)
+        yielded = []
         for n, square in stream_results(executor, task, range(5), max_in_flight=4):
             assert ran == list(range(n + 1)) and square == n * n  # nothing ran ahead
+            yielded.append(n)
+    assert yielded == ran == list(range(5))
 
 
 @pytest.mark.parametrize("method", ["fork", "forkserver", "spawn"])

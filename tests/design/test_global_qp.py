@@ -340,13 +340,22 @@ def test_an_equality_broken_by_fixed_parameters_is_an_error() -> None:
 def test_the_result_prints_one_line_and_serialises() -> None:
     import json
 
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(6)
     blocks = [_ray_grasp(rng, i) for i in range(6)]
-    result = solve_global_design(blocks, _free_bounds())
+    bounds = _free_bounds()  # l_0 cut at 2 mm (l_0* = 4 mm): every grasp keeps a residual
+    tight = DesignBounds(p_min=bounds.p_min, p_max=np.where(np.arange(8) == 0, 2 * MM,
+                                                           bounds.p_max),
+                         k_min=bounds.k_min, k_max=bounds.k_max)
+    result = solve_global_design(blocks, tight)
     text = repr(result)
     assert "\n" not in text and len(text) < 400 and result.status in text
     document = json.loads(json.dumps(result.to_dict()))
-    np.testing.assert_allclose(document["p_m"], TRUE_P, atol=1e-6 * MM)  # the planted design
+    np.testing.assert_array_equal(document["p_m"], result.p)
     assert list(document["unbalanced_torque_N_m"]) == [b.id for b in blocks]
-    assert document["objective_N2m2"] == pytest.approx(
-        sum(v ** 2 for v in document["unbalanced_torque_N_m"].values()), abs=1e-15)
+    # at a fixed design the grasps decouple: each one's residual is its own QP's optimum
+    fixed = DesignBounds(p_min=result.p, p_max=result.p, k_min=result.k, k_max=result.k)
+    alone = [solve_global_design([b], fixed).objective for b in blocks]
+    assert min(alone) > 1e-12
+    residuals = document["unbalanced_torque_N_m"].values()
+    np.testing.assert_allclose([v ** 2 for v in residuals], alone, rtol=1e-4)
+    assert document["objective_N2m2"] == pytest.approx(sum(alone), rel=1e-4)
