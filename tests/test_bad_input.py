@@ -291,11 +291,15 @@ def test_trivial_all_zero_solution_is_rejected(hand: underact.Hand, pinch: under
 ], ids=["zero-tension-loaded-springs", "rest-positive-lower", "rest-total", "rest-given"])
 def test_non_trivial_problems_are_accepted(hand: underact.Hand, pinch: underact.Grasp,
                                            actuation: object, at_rest: bool) -> None:
-    """Counterpart of the test above: the trivial-solution check is not over-broad."""
+    """Counterpart of the test above: the trivial-solution check is not over-broad. Each one
+    is answered, and a second backend gives the same verdict and residual."""
     grasp = _at_rest(pinch) if at_rest else pinch
-    problem = underact.build_equilibrium_problem(hand, grasp,
-                                                 actuation=actuation)  # type: ignore[arg-type]
-    assert problem.actuation_scale > 0
+    results = [underact.analyze_grasp(hand, grasp, actuation=actuation,  # type: ignore[arg-type]
+                                      backend=backend, check_fit=False)  # postures moved to rest
+               for backend in ("auto", "clarabel")]
+    assert results[0].verdict is results[1].verdict is not underact.Verdict.INDETERMINATE
+    assert results[0].residual_norm == pytest.approx(results[1].residual_norm, rel=1e-4,
+                                                     abs=1e-7, nan_ok=True)  # nan: a slip
 
 
 # ----------------------------------------------------------------------------- contacts

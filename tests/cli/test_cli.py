@@ -364,17 +364,22 @@ def test_unknown_actuator_lists_valid_actuators(runner: CliRunner,
     _assert_clean_error(result, "'nope'", "'hand'")
 
 
-@pytest.mark.parametrize("item", ["hand", "=3", "hand=lots", "hand=nan", "hand=-1"])
-def test_malformed_tendon_force(runner: CliRunner, files: tuple[Path, Path], item: str) -> None:
+@pytest.mark.parametrize(("item", "why"), [
+    ("hand", "expected NAME=NEWTONS"), ("=3", "expected NAME=NEWTONS"),
+    ("hand=lots", "'lots' is not a number"), ("hand=nan", "NaN"), ("hand=-1", "≥ 0 N")])
+def test_malformed_tendon_force(runner: CliRunner, files: tuple[Path, Path], item: str,
+                                why: str) -> None:
     result = _run(runner, "analyze", *files, "--tendon-force", item)
-    _assert_clean_error(result)
+    _assert_clean_error(result, f"--tendon-force {item!r}", why)
 
 
-@pytest.mark.parametrize("item", ["hand=5", "hand=a:3", "hand=30:5"])
-def test_malformed_tension_bounds(runner: CliRunner, files: tuple[Path, Path],
-                                  item: str) -> None:
+@pytest.mark.parametrize(("item", "why"), [
+    ("hand=5", "expected NAME=LO:HI"), ("hand=a:3", "'a' is not a number"),
+    ("hand=30:5", "lower bound exceeds the upper")])
+def test_malformed_tension_bounds(runner: CliRunner, files: tuple[Path, Path], item: str,
+                                  why: str) -> None:
     result = _run(runner, "analyze", *files, "--tension-bounds", item)
-    _assert_clean_error(result)
+    _assert_clean_error(result, f"--tension-bounds {item!r}", why)
 
 
 def test_malformed_grasp_file_names_the_file(runner: CliRunner, files: tuple[Path, Path],

@@ -57,7 +57,8 @@ def _check_run(out: Path, grasps: int) -> None:
                                                                       rel=1e-5, abs=1e-4)
     assert _png_size(out / "fig6.png") == (960, 540)
     log = [json.loads(line) for line in (out / "solver.log").read_text().splitlines()]
-    assert len(log) == 5 and all(entry["status"].startswith("solved") for entry in log)
+    # the ad-hoc design's evaluation, then two stages for each of the two optimisations
+    assert len(log) == 1 + 2 * 2 and all(entry["status"].startswith("solved") for entry in log)
     hand = Hand.from_file(out / "gripper_opt2.xml")  # MuJoCo loads the exported optimum
     model = hand.mj_model
     pitch = opt2["d"] + 2 * opt2["r"]

@@ -73,9 +73,14 @@ def test_transpose_doubles_the_pool_and_analyze_reads_it(runner: CliRunner, pool
     analysis = runner.invoke(app, ["analyze", str(original.hand_path), str(out),
                                    "--total-tension", "20", "--json"])
     assert analysis.exit_code == 0, analysis.output
-    verdicts = {r["id"]: r["verdict"] for r in json.loads(analysis.stdout)}
+    results = {r["id"]: r for r in json.loads(analysis.stdout)}
+    assert images
     for image in images:  # a symmetric hand: the transpose balances like the original
-        assert verdicts[image.id] == verdicts[doubled.records[image.id].transpose_of]
+        mirrored = results[doubled.records[image.id].transpose_of]
+        assert results[image.id]["verdict"] == mirrored["verdict"]
+        objectives = [float("nan") if r["objective"] is None else r["objective"]  # slip
+                      for r in (results[image.id], mirrored)]
+        assert objectives[0] == pytest.approx(objectives[1], rel=1e-6, abs=1e-12, nan_ok=True)
 
 
 def test_transpose_with_an_explicit_map(runner: CliRunner, pool: Path, tmp_path: Path) -> None:

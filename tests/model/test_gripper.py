@@ -95,8 +95,9 @@ def test_the_gripper_is_symmetric_and_declares_it() -> None:
 
 
 def test_a_route_invalid_within_the_joint_range_warns() -> None:
-    design = GripperDesign(route_offsets=(0.005,) * 6, joint_radius=0.003)  # valid to 62°
-    with pytest.warns(ModelWarning, match="valid up to 61.9°"):
+    design = GripperDesign(route_offsets=(0.005,) * 6, joint_radius=0.003)
+    crossing = math.degrees(2 * math.atan(3 / 5))  # the sites cross at θ = 2·atan(r / l)
+    with pytest.warns(ModelWarning, match=f"valid up to {crossing:.1f}°"):
         gripper_xml(design)
     assert route_validity_limit(-0.002, 0.003) == math.pi
 

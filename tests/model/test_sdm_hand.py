@@ -9,7 +9,7 @@ import pytest
 
 from underact.analysis.pools import PoolSettings, generate_pool
 from underact.design.design_file import load_design
-from underact.design.global_qp import solve_global_design
+from underact.design.global_qp import DesignBounds, solve_global_design
 from underact.design.linear_design import design_blocks, design_bounds
 from underact.exceptions import ModelError
 from underact.model.annotations import HandAnnotations
@@ -91,7 +91,16 @@ min = 0.005
 max = 0.05
 """)
     space = load_design(design)
-    result = solve_global_design(design_blocks(hand, list(pool.grasps), space),
-                                 design_bounds(space))
-    assert 0.2 - 1e-6 <= result.p[0] / PROXIMAL_ARM <= 1.0 + 1e-6
-    assert 0.1 - 1e-6 <= result.k[0] / PROXIMAL_STIFFNESS <= 1.0 + 1e-6
+    blocks, bounds = design_blocks(hand, list(pool.grasps), space), design_bounds(space)
+    result = solve_global_design(blocks, bounds)
+    assert result.p.shape == result.k.shape == (1,)
+    # a second solver agrees, and no design of a 5 × 5 grid over the box does better (at a
+    # fixed design each grasp's forces are a QP of their own)
+    second = solve_global_design(blocks, bounds, backend="clarabel")
+    assert second.objective == pytest.approx(result.objective, rel=1e-4, abs=1e-12)
+    grid = [solve_global_design(blocks, DesignBounds(p_min=[arm], p_max=[arm], k_min=[k],
+                                                     k_max=[k])).objective
+            for arm in np.linspace(bounds.p_min[0], bounds.p_max[0], 5)
+            for k in np.linspace(bounds.k_min[0], bounds.k_max[0], 5)]
+    assert result.objective <= min(grid) * (1 + 1e-6) + 1e-12
+    assert max(grid) > 1.01 * result.objective  # the design matters on this pool

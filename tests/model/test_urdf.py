@@ -72,7 +72,19 @@ def test_the_root_link_is_the_base_and_the_kinematics_are_the_urdfs(tmp_path: Pa
     again = pickle.loads(pickle.dumps(hand))  # how a worker process gets it
     assert (again.joint_names, again.base_body, again.fingerprint) == (
         hand.joint_names, "palm", hand.fingerprint)
-    Scene(hand, [CollisionPart(kind="box", size=(0.01, 0.01, 0.01))], object_name="box")
+    # a 2 cm cube beside the straight finger, its near face at y = 2 cm, level with the distal
+    # link: 2 cm − the 8 mm radius from the distal cylinder; from the proximal one, whose top
+    # rim (z = 5.5 cm) is 5 mm below the cube's bottom edge, the diagonal to that edge
+    middle = BASE_HEIGHT + PROXIMAL + DISTAL / 2
+    scene = Scene(hand, [CollisionPart(kind="box", size=(0.01, 0.01, 0.01),
+                                       position=(0.0, 0.03, middle))],
+                  object_name="box", margin=0.05)
+    scene.place(Pose.identity(), np.zeros(2))
+    distances = scene.body_distances()
+    gaps = {name: distances[scene.body_names.index(name)] for name in ("proximal", "distal")}
+    below = middle - 0.01 - (BASE_HEIGHT + PROXIMAL)
+    assert gaps["distal"] == pytest.approx(0.02 - 0.008, abs=1e-6)
+    assert gaps["proximal"] == pytest.approx(np.hypot(0.02 - 0.008, below), abs=1e-6)
 
 
 def _with_mesh(folder: Path, filename: str) -> Path:

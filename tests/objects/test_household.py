@@ -63,7 +63,12 @@ def test_builtin_is_a_sound_solid_of_documented_size(objects: dict[str, MeshObje
     np.testing.assert_allclose(obj.mesh.extents * 1e3, spec.size_mm, rtol=0.01)
     np.testing.assert_allclose(obj.bounds[0] + obj.bounds[1], 0.0, atol=1e-12)  # bbox centre
     assert 0.0 < obj.mu <= 1.0 and obj.mu == spec.mu
-    assert 0.0 < obj.characteristic_length < 0.5 * float(np.linalg.norm(obj.mesh.extents)) * 1.5
+    # ρ, the largest distance from the centre of mass to the surface: its farthest vertex, at
+    # least half the largest extent and at most the farthest bounding-box corner
+    rho, com = obj.characteristic_length, obj.center_of_mass
+    assert rho == pytest.approx(np.linalg.norm(obj.mesh.vertices - com, axis=1).max(), rel=1e-9)
+    corners = np.array(np.meshgrid(*obj.bounds.T)).reshape(3, -1).T
+    assert 0.5 * obj.mesh.extents.max() <= rho <= np.linalg.norm(corners - com, axis=1).max()
     assert obj.explicit_parts is not None and obj.explicit_parts
     for part in obj.explicit_parts:
         if part.kind == "mesh":

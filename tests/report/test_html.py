@@ -241,7 +241,8 @@ def test_the_gripper_tables_hold_the_numbers_of_the_run(runs: dict[str, Path],
     assert [float(r[-2]) for r in page.tables["best-grasps"]] == last[:GALLERY_SIZE]
     assert [float(r[-2]) for r in page.tables["worst-grasps"]] == last[::-1][:GALLERY_SIZE]
     solves = page.tables["solves"]
-    assert len(solves) == len((run / "solver.log").read_text().splitlines()) == 5
+    solved = 1 + 2 * 2  # the ad-hoc evaluation, then two stages of each optimisation
+    assert len(solves) == len((run / "solver.log").read_text().splitlines()) == solved
 
 
 def test_the_hand_tables_hold_the_numbers_of_the_run(runs: dict[str, Path],

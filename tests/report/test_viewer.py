@@ -22,7 +22,6 @@ from underact.model.demo import demo_hand_xml
 from underact.model.grasp import Grasp
 from underact.model.grasp_file import save_grasps
 from underact.model.hand import Hand
-from underact.model.pose import Pose
 
 pytest.importorskip("viser")
 
@@ -213,8 +212,11 @@ def test_cli_serves_analysed_grasps_then_stops(tmp_path: Path) -> None:
 
 def test_palm_pose_of_demo_grasps_is_the_identity(demo: tuple[Hand, list[Grasp]]) -> None:
     # the closing test closes from the grasps' palm pose onto CYLINDER, placed for the identity
+    assert demo[1]
     for grasp in demo[1]:
-        np.testing.assert_allclose(grasp.base_pose.position, Pose.identity().position)
+        np.testing.assert_allclose(grasp.base_pose.position, np.zeros(3))
+        quaternion = np.asarray(grasp.base_pose.quaternion)  # (w, x, y, z), up to sign
+        np.testing.assert_allclose(quaternion * np.sign(quaternion[0]), [1.0, 0.0, 0.0, 0.0])
 
 
 # ---------------------------------------------------------------------- a design's closing

@@ -243,6 +243,7 @@ def test_agrees_with_nnls_on_many_random_instances():
 
 
 def test_solve_many_equals_solve_one_by_one():
+    pytest.importorskip("numba")
     from underact.analysis import build_equilibrium_problem
 
     rng = np.random.default_rng(5)

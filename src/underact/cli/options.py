@@ -55,6 +55,9 @@ def parse_actuation(*, tendon_forces: Sequence[str], total_tension: float | None
             name, value = _split(item, "--tendon-force", "NAME=NEWTONS")
             _once(name, forces, "--tendon-force")
             forces[name] = _parse_number(value, "--tendon-force", item)
+            if forces[name] < 0:
+                raise ProblemDefinitionError(f"--tendon-force {item!r}: a tendon force must be "
+                                             "≥ 0 N (tendons only pull)")
         return GivenTension(forces)
     lower: dict[str, float] = {}
     upper: dict[str, float] = {}
@@ -70,6 +73,9 @@ def parse_actuation(*, tendon_forces: Sequence[str], total_tension: float | None
             lower[name] = _parse_number(lo, "--tension-bounds", item)
         if hi:
             upper[name] = _parse_number(hi, "--tension-bounds", item)
+        if lo and hi and lower[name] > upper[name]:
+            raise ProblemDefinitionError(f"--tension-bounds {item!r}: the lower bound exceeds "
+                                         "the upper one")
     return TensionBounds(lower=lower, upper=upper)
 
 
