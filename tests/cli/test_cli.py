@@ -358,6 +358,42 @@ def test_exactly_one_actuation_mode(runner: CliRunner, files: tuple[Path, Path],
         assert word in text, text
 
 
+def test_a_built_in_hand_by_name_analyses_and_renders_as_its_file(
+        runner: CliRunner, files: tuple[Path, Path], tmp_path: Path) -> None:
+    """``files`` wrote the planar gripper's MJCF text: by name, the same hand and numbers, and
+    no other-hand warning (the grasp file records that text's sha256); another built-in is
+    warned about and refused by its joints."""
+    hand_path, grasps_path = files
+    force = ("--tendon-force", "hand=20", "--json")
+    by_file = _json(_run(runner, "analyze", hand_path, grasps_path, *force))
+    by_name = _run(runner, "analyze", "planar-gripper", grasps_path, *force)
+    assert _untimed(_json(by_name)) == _untimed(by_file) and "warning" not in by_name.stderr
+    other = _run(runner, "analyze", "two-finger", grasps_path, *force)
+    _assert_clean_error(other, "was it made for another hand?")
+    grasp_id = underact.load_demo()[1][0].id
+    picture = _run(runner, "render", "planar-gripper", grasps_path, "--grasp", grasp_id,
+                   "--out", tmp_path / "g.png")
+    assert picture.exit_code == 0, picture.stderr
+    assert (tmp_path / "g.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _untimed(document: Any) -> Any:
+    """``document`` without its solve times (the one field two identical analyses differ in)."""
+    if isinstance(document, dict):
+        return {k: _untimed(v) for k, v in document.items() if "time" not in k}
+    if isinstance(document, list):
+        return [_untimed(v) for v in document]
+    return document
+
+
+def test_the_hand_argument_help_lists_every_built_in_hand(runner: CliRunner) -> None:
+    from underact.model.builtin_hands import BUILTIN_HANDS
+
+    text = " ".join(_run(runner, "analyze", "--help").stdout.replace("│", " ").split())
+    for name in BUILTIN_HANDS:
+        assert name in text, name
+
+
 def test_unknown_actuator_lists_valid_actuators(runner: CliRunner,
                                                 files: tuple[Path, Path]) -> None:
     result = _run(runner, "analyze", *files, "--tendon-force", "nope=3")
@@ -587,8 +623,8 @@ def test_a_commands_own_exit_and_errors_are_not_taken_for_interrupts(
 
 def test_hand_shows_and_writes_a_builtin_hand(tmp_path: Path,
                                               files: tuple[Path, Path]) -> None:
-    """`underact hand NAME --mjcf` is how a built-in hand becomes a file for the other commands
-    (their missing-file error says so)."""
+    """`underact hand NAME --mjcf` is how a built-in hand becomes a file for the commands that
+    take hand files only (optimize and sweep of HAND.xml: their missing-file error says so)."""
     from underact.model.builtin_hands import load_hand
     from underact.model.hand import Hand
 
@@ -599,7 +635,10 @@ def test_hand_shows_and_writes_a_builtin_hand(tmp_path: Path,
     assert written.joint_names == builtin.joint_names
     np.testing.assert_array_equal(written.joint_stiffness, builtin.joint_stiffness)
     np.testing.assert_array_equal(written.joint_ranges, builtin.joint_ranges)
-    missing = CliRunner().invoke(app, ["analyze", "paper-gripper", str(files[1]), "-t",
-                                       "hand=1"])
+    design = tmp_path / "design.toml"
+    design.write_text('[[parameter]]\nname = "k"\nkind = "stiffness"\njoints = ["left_j1"]\n'
+                      'min = 0.001\nmax = 0.01\n')
+    missing = CliRunner().invoke(app, ["optimize", "paper-gripper", "--pool", str(files[1]),
+                                       "--design", str(design), "--out", str(tmp_path / "o")])
     assert missing.exit_code == 1
     assert "is a built-in hand" in missing.stderr and "--mjcf" in missing.stderr

@@ -25,7 +25,9 @@ from underact.warnings import UnderactWarning
 
 EXIT_ERROR, EXIT_NOT_STABLE = 1, 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
-HandArgument = Annotated[Path, typer.Argument(metavar="HAND.xml", help="MJCF (or URDF) hand.")]
+HandArgument = Annotated[Path, typer.Argument(
+    metavar="HAND.xml", help="MJCF (or URDF) hand file, or a built-in hand's name "
+                             "(paper-gripper, two-finger, planar-gripper, sdm).")]
 STATE: dict[str, bool] = {"debug": False}
 
 

@@ -16,7 +16,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from underact.cli.checks import check_grasps_fit, check_output_file, warn_if_other_hand
+from underact.cli.checks import check_grasps_fit, check_output_file, load_grasps_hand
 from underact.cli.common import (
     EXIT_ERROR,
     EXIT_NOT_STABLE,
@@ -271,11 +271,9 @@ def _analyze_files(hand_file: Path, grasps_file: Path, *, actuation: Any, backen
     from underact.atomic import write_json_atomic
     from underact.cli.render import progress_bar, render_results
     from underact.model.grasp_file import load_grasps
-    from underact.model.hand import Hand
 
     grasp_set = load_grasps(grasps_file)
-    hand_model = Hand.from_file(hand_file)
-    warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    hand_model = load_grasps_hand(hand_file, grasps_file, grasp_set.hand_sha256)
     check_grasps_fit(hand_model, grasp_set.grasps, grasps_file)
     _prepare_backend(backend)
     with progress_bar(len(grasp_set), "analysing grasps") as advance:

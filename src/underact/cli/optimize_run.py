@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import time
@@ -15,7 +14,12 @@ from rich.console import Console
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.checks import check_grasps_fit, make_run_folder, warn_if_other_hand
+from underact.cli.checks import (
+    check_grasps_fit,
+    hand_identity,
+    make_run_folder,
+    warn_if_other_hand,
+)
 from underact.cli.common import console
 from underact.cli.staging import staged_outputs
 from underact.design.design_file import DesignSpace
@@ -111,12 +115,9 @@ def _check_pool_hand(pool: Path | None, hand: Hand, grasps: Sequence[Grasp],
     if pool is None:
         return
     check_grasps_fit(hand, grasps, pool)
-    from underact.model.builtin_hands import builtin_hand_xml
-
     if hand.source.startswith("builtin:"):
-        name = hand.source.removeprefix("builtin:")
-        actual = hashlib.sha256(builtin_hand_xml(name).encode("utf-8")).hexdigest()
-        warn_if_other_hand(recorded, Path(f"the built-in {name!r}"), pool, actual=actual)
+        label, actual = hand_identity(hand)
+        warn_if_other_hand(recorded, label, pool, actual=actual)
 
 
 def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,

@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from underact.cli.checks import check_grasps_fit, check_output_file, warn_if_other_hand
+from underact.cli.checks import check_grasps_fit, check_output_file, load_grasps_hand
 from underact.cli.common import EXIT_ERROR, HandArgument, guard
 from underact.exceptions import InputError
 
@@ -92,13 +92,11 @@ def _render_file(hand_file: Path, grasps_file: Path, *, grasp_id: str, out: Path
     from underact.analysis.equilibrium import analyze_grasp
     from underact.analysis.result import Verdict
     from underact.model.grasp_file import load_grasps
-    from underact.model.hand import Hand
     from underact.report.render import render_grasp
 
     grasp_set = load_grasps(grasps_file)
     chosen = find_grasp(grasp_set, grasp_id, source=grasps_file)
-    hand = Hand.from_file(hand_file)
-    warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    hand = load_grasps_hand(hand_file, grasps_file, grasp_set.hand_sha256)
     check_grasps_fit(hand, grasp_set.grasps, grasps_file, only=chosen.id)
     result = None
     if actuation is not None:

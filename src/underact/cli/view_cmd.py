@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.console import Console
 
-from underact.cli.checks import check_grasps_fit, warn_if_other_hand
+from underact.cli.checks import check_grasps_fit, load_grasps_hand
 from underact.cli.common import guard
 from underact.cli.render_cmd import BoundsOption, TendonForce, TotalOption
 from underact.exceptions import InputError
@@ -49,8 +49,8 @@ EPILOG = (
 
 def view(
     target: Annotated[Path, typer.Argument(
-        metavar="HAND.xml|RUN", help="MJCF (or URDF) hand, or the folder of a sweep or search "
-                                           "run.")],
+        metavar="HAND.xml|RUN", help="MJCF (or URDF) hand file, a built-in hand's name, or the "
+                                           "folder of a sweep or search run.")],
     grasps_file: Annotated[Path | None, typer.Argument(
         metavar="[GRASPS.json]", help="Grasp or pool file (docs/grasp-file.md), with a HAND.xml.",
         show_default=False)] = None,
@@ -91,8 +91,10 @@ def view(
                                  f"design space; leave out {', '.join(given)}")
             viewer = _sweep_viewer(target, sweep_design, sweep_object, host=host, port=port)
         else:
-            if not target.exists():
-                raise InputError(f"{target}: no such hand file or run folder")
+            from underact.model.builtin_hands import BUILTIN_HANDS
+
+            if not target.exists() and str(target) not in BUILTIN_HANDS:
+                raise InputError(f"{target}: no such hand file, built-in hand or run folder")
             if grasps_file is None:
                 raise InputError(f"{target}: give the GRASPS.json to view with this hand (or "
                                  "the folder of a sweep run instead of a hand)")
@@ -115,12 +117,10 @@ def _file_viewer(hand_file: Path, grasps_file: Path, tendon_force: list[str] | N
     from underact.cli.render_cmd import object_parts_of
     from underact.design.design_file import load_design
     from underact.model.grasp_file import load_grasps
-    from underact.model.hand import Hand
     from underact.report.viewer import PoolViewer
 
     grasp_set = load_grasps(grasps_file)
-    hand = Hand.from_file(hand_file)
-    warn_if_other_hand(grasp_set.hand_sha256, hand_file, grasps_file)
+    hand = load_grasps_hand(hand_file, grasps_file, grasp_set.hand_sha256)
     check_grasps_fit(hand, grasp_set.grasps, grasps_file)
     results = None
     if tendon_force or total_tension is not None or tension_bounds:
