@@ -346,6 +346,31 @@ def test_a_hand_file_with_the_builtin_design_gives_the_builtin_rows(
     assert _rows(out) == _rows(small_reference)
 
 
+def test_a_built_in_hand_by_name_sweeps_as_its_file(tmp_path: Path) -> None:
+    """HAND may name a built-in hand (not 'sdm': that is the paper's study); the rows are those
+    of its MJCF text written to a file, and the run replays from the recorded name."""
+    from underact.design.sweep_replay import spec_from_run
+    from underact.model.builtin_hands import builtin_hand_xml, load_hand
+
+    hand = tmp_path / "two_finger.xml"
+    hand.write_text(builtin_hand_xml("two-finger"), encoding="utf-8")
+    design = tmp_path / "design.toml"
+    design.write_text('[[parameter]]\nname = "distal_arm"\nkind = "moment_arm"\n'
+                      'entries = [["left_flexor", "left_j2"], ["right_flexor", "right_j2"]]\n'
+                      "min = 0.002\nmax = 0.012\n", encoding="utf-8")
+    args = ("--design", design, "--objects", "can", "--approaches", "3",
+            "--grid", "distal_arm=0.004;0.008")
+    by_name, by_file = tmp_path / "by-name", tmp_path / "by-file"
+    _sweep_target("two-finger", by_name, *args)
+    _sweep_target(hand, by_file, *args)
+    assert _rows(by_name) == _rows(by_file) and len(_rows(by_name)) > 0
+    assert spec_from_run(by_name).hand.fingerprint == load_hand("two-finger").fingerprint
+
+
+def _sweep_target(target: object, out: Path, *args: object) -> None:
+    _ok(_invoke("sweep", target, "--out", out, *args))
+
+
 def test_sweep_spec_builds_from_python_what_the_command_line_builds(
         hand_files: tuple[Path, Path]) -> None:
     """Files, or the same things loaded: the inputs the store hashes are the CLI's."""

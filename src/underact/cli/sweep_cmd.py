@@ -43,8 +43,9 @@ SEARCH_EPILOG = (
     "Example: underact search sdm --method nelder-mead --evaluations 30 --approaches 40"
 )
 
-TargetArgument = Annotated[str, typer.Argument(metavar="TARGET",
-                                               help="'sdm' (the paper's study) or HAND.xml.")]
+TargetArgument = Annotated[str, typer.Argument(
+    metavar="TARGET", help="'sdm' (the paper's study), or HAND.xml: a hand file or another "
+                           "built-in hand's name (two-finger, planar-gripper, paper-gripper).")]
 DesignOption = Annotated[Path | None, typer.Option(help="DESIGN.toml naming the parameters "
                                                    "(HAND.xml targets).")]
 ObjectsOption = Annotated[str | None, typer.Option(

@@ -87,7 +87,7 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
     """
     from underact.design.design_file import load_design
     from underact.design.sweep_builtin import SDM_GRID, builtin_sweep, sdm_design_space
-    from underact.model.hand import Hand
+    from underact.model.builtin_hands import load_hand
     from underact.model.household import PAPER_OBJECTS
 
     names = _object_names(objects)
@@ -117,7 +117,7 @@ def build_spec(target: str, *, design: Path | None, grid: str | None, objects: s
     axes: tuple[GridAxis, ...] = parse_grid(
         _whole_space_grid(space) if whole_space else str(grid), space)
     specs = listed or given or ()
-    return SweepSpec(hand=Hand.from_file(target), space=space, grid=axes, objects=specs,
+    return SweepSpec(hand=load_hand(target), space=space, grid=axes, objects=specs,
                      approaches_per_object=per_object, rolls=rolls, force=force)
 
 

@@ -39,6 +39,7 @@ from underact.design.sweep import (
     touch_tasks,
 )
 from underact.exceptions import InputError
+from underact.model.builtin_hands import load_hand
 from underact.model.hand import Hand
 from underact.model.objects import MeshObject, get_object
 from underact.model.pose import Pose
@@ -140,7 +141,8 @@ def sweep_spec(hand: Hand | str | Path, design: DesignSpace | str | Path,
     Parameters
     ----------
     hand
-        A :class:`~underact.model.hand.Hand`, or its MJCF/URDF file.
+        A :class:`~underact.model.hand.Hand`, its MJCF/URDF file, or a built-in hand's name
+        (:func:`~underact.model.builtin_hands.load_hand`).
     design
         A :class:`~underact.design.design_file.DesignSpace`, or its TOML file.
     grid
@@ -165,7 +167,7 @@ def sweep_spec(hand: Hand | str | Path, design: DesignSpace | str | Path,
     if isinstance(objects, str | Path | MeshObject | ObjectSpec):
         raise InputError("sweep_spec: objects must be a list of names, files or objects, "
                          f"got one {type(objects).__name__}")
-    hand = hand if isinstance(hand, Hand) else Hand.from_file(hand)
+    hand = hand if isinstance(hand, Hand) else load_hand(hand)
     space = design if isinstance(design, DesignSpace) else load_design(design)
     axes = parse_grid(grid, space) if isinstance(grid, str) else tuple(grid)
     return SweepSpec(hand=hand, space=space, grid=axes,
