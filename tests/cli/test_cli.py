@@ -621,10 +621,10 @@ def test_a_commands_own_exit_and_errors_are_not_taken_for_interrupts(
         guard(lambda: (_ for _ in ()).throw(ImportError("no module")))
 
 
-def test_hand_shows_and_writes_a_builtin_hand(tmp_path: Path,
-                                              files: tuple[Path, Path]) -> None:
-    """`underact hand NAME --mjcf` is how a built-in hand becomes a file for the commands that
-    take hand files only (optimize and sweep of HAND.xml: their missing-file error says so)."""
+def test_hand_shows_and_writes_a_builtin_hand(tmp_path: Path) -> None:
+    """`underact hand NAME --mjcf` writes a built-in hand as a file, to edit; Hand.from_file of
+    a built-in's name says how to get that hand."""
+    from underact.exceptions import ModelError
     from underact.model.builtin_hands import load_hand
     from underact.model.hand import Hand
 
@@ -635,10 +635,5 @@ def test_hand_shows_and_writes_a_builtin_hand(tmp_path: Path,
     assert written.joint_names == builtin.joint_names
     np.testing.assert_array_equal(written.joint_stiffness, builtin.joint_stiffness)
     np.testing.assert_array_equal(written.joint_ranges, builtin.joint_ranges)
-    design = tmp_path / "design.toml"
-    design.write_text('[[parameter]]\nname = "k"\nkind = "stiffness"\njoints = ["left_j1"]\n'
-                      'min = 0.001\nmax = 0.01\n')
-    missing = CliRunner().invoke(app, ["optimize", "paper-gripper", "--pool", str(files[1]),
-                                       "--design", str(design), "--out", str(tmp_path / "o")])
-    assert missing.exit_code == 1
-    assert "is a built-in hand" in missing.stderr and "--mjcf" in missing.stderr
+    with pytest.raises(ModelError, match="is a built-in hand.*--mjcf"):
+        Hand.from_file("paper-gripper")

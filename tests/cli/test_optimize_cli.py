@@ -190,6 +190,21 @@ def test_optimize_any_hand_with_a_design_file(tmp_path: Path) -> None:
     assert optimised.joint_names == Hand.from_file(hand).joint_names
     missing = runner.invoke(app, ["optimize", str(hand), "--out", str(out)])
     assert missing.exit_code == 1 and "--design" in missing.stderr
+    # the built-in by name (the file above holds its MJCF text): the same optimum and MJCF,
+    # and no other-hand warning (the pool records that text's sha256)
+    by_name = tmp_path / "by-name"
+    named = runner.invoke(app, ["optimize", "two-finger", "--pool", str(pool), "--design",
+                                str(design), "--out", str(by_name)])
+    assert named.exit_code == 0, named.output
+    assert "warning" not in named.stderr
+
+    def untimed(folder: Path) -> dict[str, object]:
+        document = json.loads((folder / "design.json").read_text())
+        return {k: v for k, v in document.items() if k != "solve_time_s"}
+
+    assert untimed(by_name) == untimed(out)
+    assert ((by_name / "two-finger_optimised.xml").read_text()
+            == (out / "two_finger_optimised.xml").read_text())
 
 
 def test_optimize_refuses_what_it_would_ignore_overwrite_or_misread(

@@ -28,8 +28,9 @@ EPILOG = (
 
 
 def optimize(
-    target: Annotated[str, typer.Argument(metavar="TARGET",
-                                          help="'gripper' (the paper's study) or HAND.xml.")],
+    target: Annotated[str, typer.Argument(
+        metavar="TARGET", help="'gripper' (the paper's study), or HAND.xml: a hand file or a "
+                               "built-in hand's name (e.g. two-finger).")],
     out: Annotated[Path | None, typer.Option(
         help="Run folder: new, empty, or an earlier optimize run of the same target (default: "
              "runs/gripper for 'gripper', runs/HAND-optimize for HAND.xml).")] = None,

@@ -225,20 +225,21 @@ def _print_table(study: GripperStudy) -> None:
 def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Path) -> int:
     """Global QP of any fixed-tendon hand over a pool, with a design file."""
     from underact.design.design_file import load_design
+    from underact.model.builtin_hands import load_hand
     from underact.model.grasp_file import load_grasps
-    from underact.model.hand import Hand
 
     if pool is None or design is None:
         raise InputError(f"optimize {hand_file}: needs --pool POOL.json and --design "
-                         "DESIGN.toml ('gripper' is the only built-in target)")
-    hand = Hand.from_file(hand_file)
+                         "DESIGN.toml ('gripper' is the only built-in study)")
+    hand = load_hand(hand_file)  # a file, or a built-in hand by name
     space = load_design(design)
     grasp_set = load_grasps(pool)
     grasps = list(grasp_set.grasps)
     if not grasps:
         raise InputError(f"{pool}: the pool has no grasps")
-    warn_if_other_hand(grasp_set.hand_sha256, hand_file, pool)
-    _check_pool_hand(pool, hand, grasps, None)
+    label, actual = hand_identity(hand, hand_file)
+    warn_if_other_hand(grasp_set.hand_sha256, label, pool, actual=actual)
+    check_grasps_fit(hand, grasps, pool)
     make_run_folder(out, marker="design.json", what=f"optimisation of {hand_file}",
                     is_run=_holds_run, ignored={lock_file(out / "design.json").name})
     since = time.time()
@@ -290,8 +291,12 @@ def _optimise_hand(hand_file: Path, hand: Hand, grasps: Sequence[Grasp], space: 
     write_text_atomic(stage / "unbalanced.csv", buffer.getvalue())
     plot_unbalanced_torques({"input design": 1e3 * baseline.unbalanced_torque,
                              "optimised": 1e3 * result.unbalanced_torque}, stage / "fig6.png")
-    write_text_atomic(stage / f"{hand_file.stem}_optimised.xml",
-                      export_design(hand_file, space, result.p, result.k))
+    from underact.model.builtin_hands import builtin_hand_xml
+
+    builtin = hand.source.removeprefix("builtin:") if hand.source.startswith("builtin:") else None
+    write_text_atomic(stage / f"{hand_file.stem}_optimised.xml", export_design(
+        hand_file, space, result.p, result.k,
+        text=None if builtin is None else builtin_hand_xml(builtin)))
     table = Table("parameter", "kind", "value (SI)", "bounds")
     for parameter in space.parameters:
         table.add_row(parameter.name, parameter.kind, f"{values[parameter.name]:.6g}",

@@ -166,10 +166,14 @@ def design_bounds(space: DesignSpace) -> DesignBounds:
                         p_equality=p_eq, p_rhs=p_rhs, k_equality=k_eq, k_rhs=k_rhs)
 
 
-def export_design(hand_file: Path, space: DesignSpace, p: FloatArray, k: FloatArray) -> str:
-    """The MJCF text of ``hand_file`` with the optimised coefficients and stiffnesses."""
-    tree = ET.parse(hand_file)
-    root = tree.getroot()
+def export_design(hand_file: Path, space: DesignSpace, p: FloatArray, k: FloatArray, *,
+                  text: str | None = None) -> str:
+    """The MJCF text of ``hand_file`` with the optimised coefficients and stiffnesses.
+
+    ``text``: the MJCF to start from instead of the file's (a built-in hand's); ``hand_file``
+    then only names it in errors.
+    """
+    root = ET.parse(hand_file).getroot() if text is None else ET.fromstring(text)
     arms, springs = space.of_kind("moment_arm"), space.of_kind("stiffness")
     for parameter, value in zip(arms, p, strict=True):
         for tendon, joint in parameter.entries:
