@@ -396,6 +396,43 @@ def test_first_touches_run_once_per_block_and_travel_with_the_tasks(
         evaluate_task(bad)
 
 
+def test_by_default_four_tasks_per_worker_are_in_flight(tmp_path: Path) -> None:
+    """Whatever the executor: 3 threads keep 12 tasks submitted (before, 8 for any number of
+    workers, which left most of a large cluster idle), and never more."""
+    import time
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    class Counting(ThreadPoolExecutor):
+        def __init__(self) -> None:
+            super().__init__(max_workers=3)
+            self.pending: set[Future[Any]] = set()
+            self.most = 0
+            self.lock = threading.Lock()
+
+        def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> Future[Any]:
+            future = super().submit(fn, *args, **kwargs)
+            with self.lock:
+                self.pending.add(future)
+                self.most = max(self.most, len(self.pending))
+            future.add_done_callback(self._finished)
+            return future
+
+        def _finished(self, future: Future[Any]) -> None:
+            with self.lock:
+                self.pending.discard(future)
+
+    def slow(task: SweepTask) -> list[tuple[Any, ...]]:
+        time.sleep(0.02)  # the driver submits faster than the tasks end
+        return evaluate_task(task)
+
+    spec = _spec(block=1)  # 2 objects × 4 blocks × 4 designs, one design per task: 32 tasks
+    executor = Counting()
+    with open_sweep_store(spec, tmp_path / "s.sqlite", resume=False) as store, executor:
+        run = run_sweep(spec, store, executor=executor, evaluate=slow, designs_per_task=1)
+        assert run.computed == run.evaluations == store.count()
+    assert executor.most == 4 * 3
+
+
 def test_resume_computes_only_the_missing_blocks(tmp_path: Path) -> None:
     spec = _spec(block=2)  # grasp g is approach g % 4 of object g // 4: block g // 2
     full = _run(spec, tmp_path / "full.sqlite", workers=1)

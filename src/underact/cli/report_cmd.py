@@ -10,13 +10,13 @@ import typer
 from underact.cli.common import guard
 
 EPILOG = (
-    "RUN_DIR is a folder written by 'underact optimize gripper', 'underact optimize HAND.xml' "
-    "or 'underact sweep' (detected from its files). Writes OUT/index.html with the run's "
-    "inputs and file hashes, its headline table (Table 1, the optimised design, or the sweep's "
-    "optimum and best designs), its figures (copied to OUT/images), per-object breakdowns and "
-    "the best and worst grasps. The folder opens from disk: no server, no network. OUT is "
-    "replaced only if it is an earlier report. Example: underact report runs/sdm --out "
-    "runs/sdm-report"
+    "RUN_DIR is a folder written by 'underact optimize gripper', 'underact optimize HAND.xml', "
+    "'underact sweep' or 'underact search' (detected from its files). Writes OUT/index.html "
+    "with the run's inputs and file hashes, its headline table (Table 1, the optimised design, "
+    "the sweep's optimum and best designs, or the search's best), its figures (copied to "
+    "OUT/images), per-object breakdowns and the best and worst grasps. The folder opens from "
+    "disk: no server, no network. OUT is replaced only if it is an earlier report. Example: "
+    "underact report runs/sdm --out runs/sdm-report"
 )
 
 

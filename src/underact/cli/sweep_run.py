@@ -196,7 +196,7 @@ def run_sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
 
 
 def _sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
-    from underact.design.executors import describe_executor, executor_slots, open_executor
+    from underact.design.executors import describe_executor, open_executor
     from underact.design.sweep import check_designs
     from underact.design.sweep_run import open_sweep_store, run_sweep, score_sweep, spec_pool
 
@@ -217,7 +217,6 @@ def _sweep_command(spec: SweepSpec, options: SweepOptions) -> int:
                   f"evaluations on {where}", highlight=False, markup=False)
         job = bar.add_task("closing + analysis", total=total)
         run = run_sweep(spec, store, executor=executor, pool=pool,
-                        max_in_flight=4 * executor_slots(executor),
                         progress=lambda done, _: bar.update(job, completed=done),
                         designs_per_task=options.designs_per_task)
         scores = score_sweep(spec, store, pool)

@@ -200,7 +200,7 @@ def open_sweep_store(spec: SweepSpec, path: Path, *, resume: bool) -> SweepStore
 
 
 def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
-              pool: ApproachPool | None = None, max_in_flight: int = 8,
+              pool: ApproachPool | None = None, max_in_flight: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               evaluate: Callable[[SweepTask], list[tuple[Any, ...]]] = evaluate_task,
               designs_per_task: int = DESIGNS_PER_TASK,
@@ -217,7 +217,8 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
     pool
         The approaches (default: :func:`approach_pool` of the spec's objects).
     max_in_flight
-        Tasks submitted at once (memory stays flat).
+        Tasks submitted at once (memory stays flat); default 4 per worker
+        (:func:`~underact.design.executors.executor_slots`, counted at the start).
     progress
         ``progress(done, total)`` in evaluations, after every task and once at the start.
     evaluate
@@ -233,6 +234,8 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
         each task computes them on its worker (the rows are the same either way, tested).
     """
     start = time.perf_counter()
+    if max_in_flight is None:
+        max_in_flight = 4 * executor_slots(executor)
     pool = pool or spec_pool(spec)
     n_designs = len(spec.designs)
     total = n_designs * pool.size
