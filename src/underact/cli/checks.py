@@ -13,8 +13,8 @@ from underact.cli.common import make_folder
 from underact.cli.staging import STAGING_PREFIX
 from underact.exceptions import InputError
 
-__all__ = ["check_grasps_fit", "check_output_file", "hand_identity", "load_grasps_hand",
-           "make_run_folder", "warn_if_other_hand"]
+__all__ = ["check_grasps_fit", "check_output_file", "load_grasps_hand", "make_run_folder",
+           "warn_if_grasps_for_other_hand", "warn_if_other_hand"]
 
 
 def check_output_file(out: Path, *inputs: Path | None, option: str = "--out",
@@ -77,34 +77,33 @@ def warn_if_other_hand(recorded: str | None, hand_file: Path, grasps_file: Path,
             soft_wrap=True)
 
 
-def hand_identity(hand: Any, hand_file: Path | None = None) -> tuple[Path, str]:
-    """How warnings name a loaded hand, and the sha256 a grasp file records for it.
+def warn_if_grasps_for_other_hand(recorded: str | None, hand: Any, hand_file: Path | None,
+                                  grasps_file: Path) -> None:
+    """:func:`warn_if_other_hand` for a loaded hand, a file's or a built-in's.
 
-    A file (``hand_file``, the hand's file): its path and the sha256 of its bytes. A built-in
-    hand (``load_hand``'s ``builtin:NAME`` source; ``hand_file`` unused): "the built-in 'NAME'"
-    and the sha256 of its MJCF text, which is what ``underact hand NAME --mjcf`` writes and a
-    pool made with ``--hand NAME`` records.
+    A file (``hand_file``) is compared by the sha256 of its bytes; a built-in hand
+    (:func:`~underact.model.builtin_hands.builtin_name`; ``hand_file`` unused) by that of its
+    MJCF text, which is what ``underact hand NAME --mjcf`` writes and a pool made with
+    ``--hand NAME`` records.
     """
     import hashlib
 
-    from underact.model.builtin_hands import builtin_hand_xml
-    from underact.model.grasp_file import sha256_file
+    from underact.model.builtin_hands import builtin_hand_xml, builtin_name
 
-    source = str(hand.source)
-    if source.startswith("builtin:"):
-        name = source.removeprefix("builtin:")
+    name = builtin_name(hand)
+    if name is not None:
         text = builtin_hand_xml(name).encode("utf-8")
-        return Path(f"the built-in {name!r}"), hashlib.sha256(text).hexdigest()
-    if hand_file is None:
-        raise TypeError("hand_identity: a hand loaded from a file needs hand_file")
-    return hand_file, sha256_file(hand_file)
+        warn_if_other_hand(recorded, Path(f"the built-in {name!r}"), grasps_file,
+                           actual=hashlib.sha256(text).hexdigest())
+    elif hand_file is not None:
+        warn_if_other_hand(recorded, hand_file, grasps_file)
 
 
 def load_grasps_hand(hand_file: Path, grasps_file: Path, recorded: str | None) -> Any:
     """The hand that HAND names (a file, or a built-in hand's name) for the grasps of a file.
 
-    Warns (:func:`warn_if_other_hand`) when the file records another hand (``recorded``, its
-    sha256).
+    Warns (:func:`warn_if_grasps_for_other_hand`) when the file records another hand
+    (``recorded``, its sha256).
 
     Raises
     ------
@@ -114,8 +113,7 @@ def load_grasps_hand(hand_file: Path, grasps_file: Path, recorded: str | None) -
     from underact.model.builtin_hands import load_hand
 
     hand = load_hand(hand_file)
-    label, actual = hand_identity(hand, hand_file)
-    warn_if_other_hand(recorded, label, grasps_file, actual=actual)
+    warn_if_grasps_for_other_hand(recorded, hand, hand_file, grasps_file)
     return hand
 
 

@@ -192,15 +192,14 @@ def _check_demo_files(hand_path: Path, grasps_path: Path, hand_xml: str) -> None
 def _exported_mjcf(model: Hand, hand_file: Path, urdf: bool, mjcf: Path) -> str:
     """What ``hand --mjcf`` writes; a file already there is only rewritten if it is the same."""
     from underact.exceptions import InputError
-    from underact.model.builtin_hands import builtin_hand_xml
+    from underact.model.builtin_hands import builtin_hand_xml, builtin_name
 
     named = str(hand_file).replace("--", "- -")  # '--' may not appear in a comment
-    builtin = model.source.startswith("builtin:")  # load_hand's mark of a built-in
+    builtin = builtin_name(model)
     source = ("built-in hand" if builtin else "URDF" if urdf else "MJCF") + f" {named}"
     text = (f"<!-- written by underact from the {source}; add <tendon>, <actuator> and joint "
             "stiffness/springref here -->\n"  # a built-in's own text (MuJoCo's writer rounds)
-            + (builtin_hand_xml(model.source.removeprefix("builtin:")) if builtin
-               else str(model.make_spec().to_xml())))
+            + (builtin_hand_xml(builtin) if builtin else str(model.make_spec().to_xml())))
     if mjcf.is_file() and mjcf.read_text(encoding="utf-8", errors="replace") != text:
         raise InputError(f"--mjcf {mjcf}: the file exists (your edits, or another file) and "
                          "writing would replace it; choose another name or remove it first")

@@ -14,12 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from underact.atomic import write_json_atomic, write_text_atomic
-from underact.cli.checks import (
-    check_grasps_fit,
-    hand_identity,
-    make_run_folder,
-    warn_if_other_hand,
-)
+from underact.cli.checks import check_grasps_fit, make_run_folder, warn_if_grasps_for_other_hand
 from underact.cli.common import console
 from underact.cli.staging import staged_outputs
 from underact.design.design_file import DesignSpace
@@ -115,9 +110,7 @@ def _check_pool_hand(pool: Path | None, hand: Hand, grasps: Sequence[Grasp],
     if pool is None:
         return
     check_grasps_fit(hand, grasps, pool)
-    if hand.source.startswith("builtin:"):
-        label, actual = hand_identity(hand)
-        warn_if_other_hand(recorded, label, pool, actual=actual)
+    warn_if_grasps_for_other_hand(recorded, hand, None, pool)  # a built-in only
 
 
 def _pool_grasps(pool: Path | None, out: Path, spacing: float, workers: int,
@@ -237,8 +230,7 @@ def run_hand(*, hand_file: Path, pool: Path | None, design: Path | None, out: Pa
     grasps = list(grasp_set.grasps)
     if not grasps:
         raise InputError(f"{pool}: the pool has no grasps")
-    label, actual = hand_identity(hand, hand_file)
-    warn_if_other_hand(grasp_set.hand_sha256, label, pool, actual=actual)
+    warn_if_grasps_for_other_hand(grasp_set.hand_sha256, hand, hand_file, pool)
     check_grasps_fit(hand, grasps, pool)
     make_run_folder(out, marker="design.json", what=f"optimisation of {hand_file}",
                     is_run=_holds_run, ignored={lock_file(out / "design.json").name})
@@ -291,9 +283,9 @@ def _optimise_hand(hand_file: Path, hand: Hand, grasps: Sequence[Grasp], space: 
     write_text_atomic(stage / "unbalanced.csv", buffer.getvalue())
     plot_unbalanced_torques({"input design": 1e3 * baseline.unbalanced_torque,
                              "optimised": 1e3 * result.unbalanced_torque}, stage / "fig6.png")
-    from underact.model.builtin_hands import builtin_hand_xml
+    from underact.model.builtin_hands import builtin_hand_xml, builtin_name
 
-    builtin = hand.source.removeprefix("builtin:") if hand.source.startswith("builtin:") else None
+    builtin = builtin_name(hand)
     write_text_atomic(stage / f"{hand_file.stem}_optimised.xml", export_design(
         hand_file, space, result.p, result.k,
         text=None if builtin is None else builtin_hand_xml(builtin)))

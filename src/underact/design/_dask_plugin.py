@@ -9,34 +9,30 @@ from typing import Any
 
 from distributed import WorkerPlugin
 
-
-class DropTaskFailures(logging.Filter):
-    """Drops the worker's "Compute Failed" record: the caller re-raises that exception."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        """False for the record of a failed task."""
-        return not str(record.msg).startswith("Compute Failed")
-
-
-class DropCancellations(logging.Filter):
-    """Drops the warning that a task the driver cancelled "ended with CancelledError"."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        """False for the record of a cancelled task."""
-        return "ended with CancelledError" not in record.getMessage()
+_DROPPED = {
+    # a failed task: the driver re-raises its exception
+    "distributed.worker": ("Compute Failed",
+                           # the driver closing the scheduler while a heartbeat is out (after
+                           # a Ctrl-C, about once in 40 runs); a scheduler that failed
+                           # otherwise fails the driver itself, which reports it
+                           "Failed to communicate with scheduler"),
+    # a task the driver cancelled
+    "distributed.worker.state_machine": ("ended with CancelledError",),
+}
+"""Logger → fragments of the records the workers of a local cluster drop."""
 
 
-class DropLostScheduler(logging.Filter):
-    """Drops a worker's "Failed to communicate with scheduler during heartbeat" record.
+class DropRecords(logging.Filter):
+    """Drops the records whose message contains one of ``fragments``."""
 
-    A local cluster's scheduler lives in the driver, which is closing it when a worker's
-    heartbeat finds it gone (after a Ctrl-C, the race shows about once in 40 runs); a scheduler
-    that failed otherwise fails the driver itself, which reports it.
-    """
+    def __init__(self, fragments: tuple[str, ...]) -> None:
+        super().__init__()
+        self.fragments = fragments
 
     def filter(self, record: logging.LogRecord) -> bool:
-        """False for the record of a failed heartbeat."""
-        return not str(record.msg).startswith("Failed to communicate with scheduler")
+        """False for a record to drop."""
+        message = record.getMessage()
+        return not any(fragment in message for fragment in self.fragments)
 
 
 class LocalWorkerManners(WorkerPlugin):
@@ -45,10 +41,8 @@ class LocalWorkerManners(WorkerPlugin):
     * They ignore Ctrl-C. A terminal's Ctrl-C reaches the whole process group, these workers
       included; each one hit died printing two tracebacks. The driver stops them instead, as
       it stops its local process pool.
-    * They drop the "Compute Failed" record of a failed task (:class:`DropTaskFailures`), the
-      warnings of the tasks the driver cancelled (:class:`DropCancellations`) and a heartbeat's
-      failure while the driver closes the scheduler (:class:`DropLostScheduler`): the driver
-      reports what matters of each.
+    * They drop the log records of :data:`_DROPPED`: what the driver reports itself, or the
+      noise of its own shutdown.
     """
 
     idempotent = True
@@ -58,9 +52,7 @@ class LocalWorkerManners(WorkerPlugin):
         del worker
         if threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGINT, signal.SIG_IGN)
-        for name, kind in (("distributed.worker", DropTaskFailures),
-                           ("distributed.worker", DropLostScheduler),
-                           ("distributed.worker.state_machine", DropCancellations)):
+        for name, fragments in _DROPPED.items():
             logger = logging.getLogger(name)
-            if not any(isinstance(f, kind) for f in logger.filters):
-                logger.addFilter(kind())
+            if not any(isinstance(f, DropRecords) for f in logger.filters):
+                logger.addFilter(DropRecords(fragments))

@@ -234,8 +234,9 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
         each task computes them on its worker (the rows are the same either way, tested).
     """
     start = time.perf_counter()
+    slots = executor_slots(executor)
     if max_in_flight is None:
-        max_in_flight = 4 * executor_slots(executor)
+        max_in_flight = 4 * slots
     pool = pool or spec_pool(spec)
     n_designs = len(spec.designs)
     total = n_designs * pool.size
@@ -250,7 +251,7 @@ def run_sweep(spec: SweepSpec, store: SweepStore, *, executor: Executor,
             max_in_flight=max_in_flight)}
     tasks = (replace(task, touches=touches.get((task.obj, task.approaches)))
              for task in sweep_tasks(spec, pool, done=done, designs_per_task=designs_per_task,
-                                     slots=executor_slots(executor)))
+                                     slots=slots))
     del done
     for _, rows in stream_results(executor, evaluate, tasks, max_in_flight=max_in_flight):
         store.write(rows)

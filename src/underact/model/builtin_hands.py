@@ -29,7 +29,7 @@ from underact.model.gripper import GripperDesign, gripper_xml
 from underact.model.hand import Hand
 from underact.model.sdm_hand import sdm_hand_xml
 
-__all__ = ["BUILTIN_HANDS", "builtin_hand_xml", "load_hand", "two_finger_xml"]
+__all__ = ["BUILTIN_HANDS", "builtin_hand_xml", "builtin_name", "load_hand", "two_finger_xml"]
 
 _HALF_SPAN = 0.055  # [m]
 
@@ -70,12 +70,21 @@ def builtin_hand_xml(name: str) -> str:
     return BUILTIN_HANDS[name]()
 
 
+_MARK = "builtin:"  # the source of a hand load_hand made from a built-in's name
+
+
 def load_hand(name_or_path: str | Path) -> Hand:
     """A built-in hand by name, else the MJCF/URDF file at that path."""
     text = str(name_or_path)
     if text in BUILTIN_HANDS:
-        return Hand.from_xml_string(builtin_hand_xml(text), source=f"builtin:{text}")
+        return Hand.from_xml_string(builtin_hand_xml(text), source=f"{_MARK}{text}")
     if not Path(text).exists() and not text.endswith((".xml", ".urdf", ".mjcf")):
         raise ModelError(f"{text}: neither a hand file nor a built-in hand "
                          f"({format_choices(BUILTIN_HANDS)})")
     return Hand.from_file(text)
+
+
+def builtin_name(hand: Hand) -> str | None:
+    """The built-in's name of a hand :func:`load_hand` made from one; None for any other."""
+    source = str(hand.source)
+    return source.removeprefix(_MARK) if source.startswith(_MARK) else None
